@@ -1,0 +1,486 @@
+"""Compilation: instantiate blocks, resolve connections, widths and rates, sort, lay out arrays.
+
+The result, a :class:`Layout`, says where every signal, state and parameter lives in the
+flat float64 arrays; :mod:`blocksim.codegen` turns it into one numba schedule.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from .block import CONSTANT, CONTINUOUS, INHERITED, Block, In, ParamError, Rate, WidthError
+from .errors import DiagramError, Location
+from .expr import ExpressionError, evaluate
+from .model import BlockSpec, Connection, Endpoint, Model, _resolve
+
+
+@dataclass
+class Node:
+    """One leaf block placed in the schedule."""
+
+    path: str
+    spec: BlockSpec
+    block: Block
+    in_ports: dict[str, In]
+    out_ports: list[str]
+    rate: Rate | None = None
+    drivers: dict[str, tuple[str, str]] = field(default_factory=dict)   # in port -> (src path, src port)
+    out_slices: dict[str, tuple[int, int]] = field(default_factory=dict)
+    u_sources: list[tuple[int, int]] = field(default_factory=list)       # per input port: sig slice
+    u_slice: tuple[int, int] | None = None   # contiguous sig slice when no gather is needed
+    ub_slice: tuple[int, int] = (0, 0)        # gather buffer slice otherwise
+    x_slice: tuple[int, int] = (0, 0)
+    z_slice: tuple[int, int] = (0, 0)
+    p_slice: tuple[int, int] = (0, 0)
+    y_slice: tuple[int, int] = (0, 0)
+    index: int = 0
+
+    @property
+    def cls(self) -> type[Block]:
+        return type(self.block)
+
+    @property
+    def external(self) -> bool:
+        return bool(getattr(self.block, "external", False))
+
+
+@dataclass
+class LogSignal:
+    name: str        # e.g. 'sub/pi/y' (HDF5 path under /signals)
+    label: str       # as written, 'sub/pi.y'
+    sig: tuple[int, int]
+    unit: str
+    rate: str
+
+
+@dataclass
+class Layout:
+    model: Model
+    nodes: list[Node]               # in execution order
+    dt: float
+    method: str
+    n_sig: int
+    n_x: int
+    n_z: int
+    n_p: int
+    n_ub: int
+    log_signals: list[LogSignal]
+    graph: nx.DiGraph
+    values: dict[str, dict[str, Any]]
+
+    def node(self, path: str) -> Node:
+        for n in self.nodes:
+            if n.path == path:
+                return n
+        raise KeyError(path)
+
+
+def compile_model(model: Model, overrides: dict[str, Any], cache_dir: str | None = None):
+    """Build the layout, generate and compile the schedule, return a Simulation."""
+    from .codegen import build_schedule
+    from .simulation import Simulation
+    layout = build_layout(model, overrides)
+    module, source, digest = build_schedule(layout, cache_dir)
+    return Simulation(layout, module, source, digest, overrides)
+
+
+def build_layout(model: Model, overrides: dict[str, Any]) -> Layout:
+    values = model.evaluate(overrides)
+    nodes = _instantiate(model, values)
+    _connect(model, nodes)
+    _widths(model, nodes)
+    dt = model.solver["dt"]
+    _rates(model, nodes, dt)
+    order, graph = _sort(model, nodes)
+    layout = _lay_out(model, order, graph, dt, values)
+    return layout
+
+
+def _instantiate(model: Model, values: dict[str, dict[str, Any]]) -> dict[str, Node]:
+    nodes: dict[str, Node] = {}
+    for path, spec in model.blocks.items():
+        try:
+            block = spec.cls(path, values[path])
+            in_ports = block.input_ports()
+            out_ports = list(block.output_ports())
+        except (ParamError, WidthError) as exc:
+            raise DiagramError(f"block '{path}' ({spec.cls.type_name}): {exc}", spec.loc) from None
+        nodes[path] = Node(path, spec, block, in_ports, out_ports, index=spec.index)
+    return nodes
+
+
+def _describe_ports(names: list[str]) -> str:
+    return ", ".join(names) if names else "none"
+
+
+def _connect(model: Model, nodes: dict[str, Node]) -> None:
+    subs = model.subsystems
+    drivers: dict[Endpoint, Connection] = {}
+
+    def port_of(ep: Endpoint, side: str, loc: Location) -> Endpoint:
+        """Validate an endpoint; return it with the port filled in."""
+        if ep.block in subs and ep.block not in nodes:
+            ports = subs[ep.block].inputs if side == "in" else subs[ep.block].outputs
+            if ep.port is None:
+                if len(ports) == 1:
+                    return Endpoint(ep.block, next(iter(ports)))
+                raise DiagramError(f"subsystem '{ep.block}' has {len(ports)} {side}put ports "
+                                   f"({_describe_ports(list(ports))}): name one", loc)
+            if ep.port not in ports:
+                other = subs[ep.block].outputs if side == "in" else subs[ep.block].inputs
+                what = "an output" if ep.port in other else "no such port"
+                raise DiagramError(f"subsystem '{ep.block}' has no {side}put port '{ep.port}' ({what}; its "
+                                   f"{side}puts: {_describe_ports(list(ports))})", loc)
+            return ep
+        node = nodes.get(ep.block)
+        if node is None:
+            candidates = list(nodes) + list(subs)
+            close = difflib.get_close_matches(ep.block, candidates, n=3)
+            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            raise DiagramError(f"unknown block '{ep.block}' in connection{hint}", loc)
+        ports = list(node.in_ports) if side == "in" else node.out_ports
+        if ep.port is None:
+            if len(ports) == 1:
+                return Endpoint(ep.block, ports[0])
+            raise DiagramError(f"block '{ep.block}' ({node.cls.type_name}) has {len(ports)} {side}put ports "
+                               f"({_describe_ports(ports)}): name one as '{ep.block}.PORT'", loc)
+        if ep.port not in ports:
+            other = node.out_ports if side == "in" else list(node.in_ports)
+            kind = f"'{ep.port}' is an {'output' if side == 'in' else 'input'} port" if ep.port in other else \
+                f"no {side}put port '{ep.port}'"
+            close = difflib.get_close_matches(ep.port, ports, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise DiagramError(f"block '{ep.block}' ({node.cls.type_name}): {kind} (its {side}puts: "
+                               f"{_describe_ports(ports)}){hint}", loc)
+        return ep
+
+    resolved: list[Connection] = []
+    for c in model.connections:
+        # A virtual endpoint (a subsystem's port) is a destination seen from outside and a source
+        # seen from inside; which side applies follows from where it appears in the connection.
+        src = port_of(c.src, "in" if c.src.inner else "out", c.loc)
+        dst = port_of(c.dst, "out" if c.dst.inner else "in", c.loc)
+        if dst in drivers:
+            first = drivers[dst]
+            raise DiagramError(f"input '{dst}' is driven twice: by '{first.src}' (at {first.loc}) and by '{src}'",
+                               c.loc)
+        drivers[dst] = Connection(src, dst, c.loc)
+        resolved.append(drivers[dst])
+
+    def real_source(ep: Endpoint, loc: Location, seen: tuple = ()) -> Endpoint:
+        while ep.block not in nodes:
+            if ep in seen:
+                raise DiagramError(f"subsystem ports connected in a loop at '{ep}'", loc)
+            seen = seen + (ep,)
+            if ep not in drivers:
+                sub = subs[ep.block]
+                is_out = ep.port in sub.outputs
+                side = "output" if is_out else "input"
+                where = sub.loc if is_out else loc
+                raise DiagramError(f"{side} port '{ep.port}' of subsystem '{ep.block}' is not connected", where)
+            ep = drivers[ep].src
+        return ep
+
+    for dst, c in drivers.items():
+        if dst.block in nodes:
+            src = real_source(c.src, c.loc)
+            nodes[dst.block].drivers[dst.port] = (src.block, src.port)
+            nodes[dst.block].spec.param_locs.setdefault(f"<in:{dst.port}>", c.loc)
+    for path, node in nodes.items():
+        for pname in node.in_ports:
+            if pname not in node.drivers:
+                raise DiagramError(f"input port '{pname}' of block '{path}' ({node.cls.type_name}) is not "
+                                   "connected", node.spec.loc)
+    # subsystem ports declared but never used from outside are also unconnected
+    for sub_path, sub in subs.items():
+        for pname in sub.inputs:
+            if Endpoint(sub_path, pname) not in drivers:
+                raise DiagramError(f"input port '{pname}' of subsystem '{sub_path}' is not connected",
+                                   _subsystem_loc(model, sub_path))
+        for pname in sub.outputs:
+            if Endpoint(sub_path, pname) not in drivers:
+                raise DiagramError(f"output port '{pname}' of subsystem '{sub_path}' is not driven inside it",
+                                   sub.loc)
+    model._virtual = {ep: real_source(c.src, c.loc) for ep, c in drivers.items() if ep.block in subs}  # type: ignore
+
+
+def _subsystem_loc(model: Model, sub_path: str) -> Location:
+    for spec in model.blocks.values():
+        if spec.path.startswith(sub_path + "/"):
+            return spec.scope.overrides and next(iter(spec.scope.overrides.values()))[2] or spec.loc
+    return model.loc
+
+
+def _conn_loc(node: Node, port: str) -> Location:
+    return node.spec.param_locs.get(f"<in:{port}>", node.spec.loc)
+
+
+def _widths(model: Model, nodes: dict[str, Node]) -> None:
+    out_w: dict[tuple[str, str], int | None] = {}
+    order = sorted(nodes.values(), key=lambda n: n.index)
+
+    def configure(node: Node, force: bool) -> bool:
+        ins = {p: out_w.get(node.drivers[p]) for p in node.in_ports}
+        if force:
+            ins = {p: (1 if w is None else w) for p, w in ins.items()}
+        try:
+            res = node.block.configure(ins)
+        except WidthError as exc:
+            port = exc.port if exc.port in node.in_ports else None
+            loc = _conn_loc(node, port) if port else node.spec.loc
+            detail = ""
+            if port:
+                src = node.drivers[port]
+                detail = f" (driven by '{src[0]}.{src[1]}', width {out_w.get(src)})"
+            raise DiagramError(f"width mismatch at block '{node.path}' ({node.cls.type_name}) port "
+                               f"'{exc.port}': {exc}{detail}", loc) from None
+        except ParamError as exc:
+            raise DiagramError(f"block '{node.path}' ({node.cls.type_name}): {exc}", node.spec.loc) from None
+        changed = False
+        for oname in node.out_ports:
+            w = res.get(oname)
+            if w is not None and out_w.get((node.path, oname)) != w:
+                if out_w.get((node.path, oname)) is not None:
+                    raise DiagramError(f"block '{node.path}': width of output '{oname}' changes from "
+                                       f"{out_w[(node.path, oname)]} to {w} (a loop of inherited widths)",
+                                       node.spec.loc)
+                out_w[(node.path, oname)] = int(w)
+                changed = True
+        return changed
+
+    for _ in range(len(order) + 2):
+        progress = False
+        for node in order:
+            progress |= configure(node, False)
+        if all(out_w.get((n.path, o)) is not None for n in order for o in n.out_ports):
+            break
+        if not progress:
+            stuck = next(n for n in order if any(out_w.get((n.path, o)) is None for o in n.out_ports))
+            configure(stuck, True)      # a loop of inherited widths: its unknown inputs default to 1
+    for node in order:   # final check with everything known
+        configure(node, True)
+        node.block.in_widths = {p: out_w[node.drivers[p]] for p in node.in_ports}
+        node.block.out_widths = {o: out_w[(node.path, o)] for o in node.out_ports}
+        for o, w in node.block.out_widths.items():
+            if w < 1:
+                raise DiagramError(f"block '{node.path}': output '{o}' has width {w}", node.spec.loc)
+
+
+def _parse_sample_time(node: Node, dt: float) -> Rate | None:
+    spec = node.spec
+    raw = spec.sample_time
+    loc = spec.sample_time_loc
+    if raw is None:
+        raw = node.block.default_sample_time()
+    elif isinstance(raw, str) and raw in ("inherit", "inherited"):
+        raw = INHERITED
+    elif isinstance(raw, str) and raw == "continuous":
+        raw = CONTINUOUS
+    elif isinstance(raw, str) and raw == "constant":
+        raw = CONSTANT
+    else:
+        from .model import _ScopeEvaluator
+        names = _ScopeEvaluator({}).values(spec.scope)
+        raw = _resolve(raw, names, loc, f"block '{node.path}' sample_time")
+    period, offset = (raw if isinstance(raw, (list, tuple)) else (raw, 0.0)) if raw is not None else (INHERITED, 0.0)
+    if isinstance(raw, (list, tuple)) and len(raw) != 2:
+        raise DiagramError(f"block '{node.path}': sample_time must be a period or [period, offset]", loc)
+    for v in (period, offset):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise DiagramError(f"block '{node.path}': sample_time must be a number, 'inherit' or 'continuous'", loc)
+    if period == INHERITED:
+        return None
+    if period == CONTINUOUS:
+        if node.cls.discrete_states:
+            raise DiagramError(f"block '{node.path}' ({node.cls.type_name}) is discrete: it cannot be continuous",
+                               loc)
+        return Rate("continuous")
+    if math.isinf(period):
+        return Rate("constant")
+    if period < 0:
+        raise DiagramError(f"block '{node.path}': sample_time {period:g} must be > 0, 0 (continuous) or "
+                           "-1 (inherited)", loc)
+    ticks = period / dt
+    if abs(ticks - round(ticks)) > 1e-9 * max(1.0, ticks) or round(ticks) < 1:
+        raise DiagramError(f"block '{node.path}': sample time {period:g} s is not a multiple of the base step "
+                           f"dt = {dt:g} s ({ticks:.6g} steps)", loc)
+    off = offset / dt
+    if abs(off - round(off)) > 1e-9 * max(1.0, off) or not 0 <= round(off) < round(ticks):
+        raise DiagramError(f"block '{node.path}': sample-time offset {offset:g} s must be a multiple of dt in "
+                           f"[0, period)", loc)
+    if node.block.n_x:
+        raise DiagramError(f"block '{node.path}' has continuous states; it cannot have a discrete sample time",
+                           loc)
+    return Rate("discrete", int(round(ticks)), int(round(off)))
+
+
+def _rates(model: Model, nodes: dict[str, Node], dt: float) -> None:
+    explicit = {p: _parse_sample_time(n, dt) for p, n in nodes.items()}
+    for p, n in nodes.items():
+        if n.block.n_x and explicit[p] is None:
+            explicit[p] = Rate("continuous")
+    rates: dict[str, Rate | None] = dict(explicit)
+    order = sorted(nodes.values(), key=lambda n: n.index)
+    for _ in range(len(order) + 1):
+        changed = False
+        for node in order:
+            if explicit[node.path] is not None:
+                continue
+            ins = [rates[node.drivers[p][0]] for p in node.in_ports]
+            new = _inherit(ins, node)
+            if new is not None and rates[node.path] != new:
+                rates[node.path] = new
+                changed = True
+        if not changed:
+            break
+    for node in order:
+        r = rates[node.path] or Rate("discrete", 1, 0)    # nothing to inherit from: the base rate
+        if r.kind == "continuous" and node.cls.discrete_states:
+            r = Rate("discrete", 1, 0)
+        node.rate = r
+        node.block.period_s = r.period_ticks * dt if r.kind == "discrete" else 0.0
+
+
+def _inherit(ins: list[Rate | None], node: Node) -> Rate | None:
+    """Simulink's rule for inherited rates: continuous if any input is; else the greatest common
+    divisor of the discrete input periods; constant if every input is constant."""
+    known = [r for r in ins if r is not None]
+    if not known:
+        return None
+    if any(r.kind == "continuous" for r in known):
+        return Rate("continuous")
+    disc = [r for r in known if r.kind == "discrete"]
+    if not disc:
+        return Rate("constant") if len(known) == len(ins) else None
+    period = disc[0].period_ticks
+    for r in disc[1:]:
+        period = math.gcd(period, r.period_ticks)
+    offsets = {r.offset_ticks % period for r in disc}
+    return Rate("discrete", period, offsets.pop() if len(offsets) == 1 else 0)
+
+
+def _sort(model: Model, nodes: dict[str, Node]) -> tuple[list[Node], nx.DiGraph]:
+    full = nx.MultiDiGraph()
+    ft = nx.DiGraph()
+    for n in nodes.values():
+        full.add_node(n.path)
+        ft.add_node(n.path)
+    for n in nodes.values():
+        for pname, (src, sport) in n.drivers.items():
+            full.add_edge(src, n.path, src_port=sport, dst_port=pname, feedthrough=n.in_ports[pname].feedthrough)
+            if n.in_ports[pname].feedthrough and not nodes[src].external:
+                prev = ft.get_edge_data(src, n.path)
+                ports = (prev["ports"] if prev else []) + [(sport, pname)]
+                ft.add_edge(src, n.path, ports=ports)
+    try:
+        order = list(nx.lexicographical_topological_sort(ft, key=lambda p: nodes[p].index))
+    except nx.NetworkXUnfeasible:
+        cycle = nx.find_cycle(ft)
+        parts = []
+        for a, b in cycle:
+            sport, dport = ft.edges[a, b]["ports"][0]
+            parts.append(f"{a}.{sport} -> {b}.{dport}")
+        first = nodes[cycle[0][0]]
+        blocks = ", ".join(f"'{a}'" for a, _ in cycle)
+        raise DiagramError(f"algebraic loop through blocks {blocks}: {'; '.join(parts)}; every path around a loop "
+                           "needs a block without direct feedthrough: insert a unit delay (discrete.UnitDelay) or a "
+                           "memory/integrator block", first.spec.loc) from None
+    return [nodes[p] for p in order], full
+
+
+def _lay_out(model: Model, order: list[Node], graph: nx.DiGraph, dt: float,
+             values: dict[str, dict[str, Any]]) -> Layout:
+    sig = x = z = p = ub = 0
+    for i, node in enumerate(order):
+        node.index = i
+        start = sig
+        for o in node.out_ports:
+            w = node.block.out_widths[o]
+            node.out_slices[o] = (sig, sig + w)
+            sig += w
+        node.y_slice = (start, sig)
+        node.x_slice = (x, x + node.block.n_x)
+        x += node.block.n_x
+        node.z_slice = (z, z + node.block.n_z)
+        z += node.block.n_z
+    for node in order:
+        try:
+            packed = np.asarray(node.block.pack(), dtype=float).ravel()
+        except (ParamError, WidthError) as exc:
+            raise DiagramError(f"block '{node.path}' ({node.cls.type_name}): {exc}", node.spec.loc) from None
+        node.p_slice = (p, p + packed.size)
+        node._packed = packed  # type: ignore[attr-defined]
+        p += packed.size
+    by_path = {n.path: n for n in order}
+    for node in order:
+        node.u_sources = [by_path[node.drivers[pn][0]].out_slices[node.drivers[pn][1]] for pn in node.in_ports]
+        contiguous = all(a[1] == b[0] for a, b in zip(node.u_sources, node.u_sources[1:]))
+        if node.u_sources and contiguous:
+            node.u_slice = (node.u_sources[0][0], node.u_sources[-1][1])
+        elif node.u_sources:
+            w = sum(b - a for a, b in node.u_sources)
+            node.ub_slice = (ub, ub + w)
+            ub += w
+    logs = _log_signals(model, by_path)
+    return Layout(model=model, nodes=order, dt=dt, method=model.solver["method"], n_sig=sig, n_x=x, n_z=z, n_p=p,
+                  n_ub=ub, log_signals=logs, graph=graph, values=values)
+
+
+def resolve_signal(model: Model, by_path: dict[str, Node], text: str) -> tuple[str, str]:
+    """A signal name ``a/b.port`` (or ``a/b/port``, or ``a/b`` for a single-output block) to
+    (block path, port); subsystem ports resolve to their driver."""
+    text = text.strip()
+    if "." in text:
+        path, _, port = text.rpartition(".")
+    elif text in by_path:
+        path, port = text, ""
+    else:
+        path, _, port = text.rpartition("/")
+    if path in by_path:
+        node = by_path[path]
+        if not port:
+            if len(node.out_ports) != 1:
+                raise KeyError(f"block '{path}' has outputs {_describe_ports(node.out_ports)}: name one")
+            port = node.out_ports[0]
+        if port not in node.out_ports:
+            raise KeyError(f"block '{path}' ({node.cls.type_name}) has no output '{port}' (its outputs: "
+                           f"{_describe_ports(node.out_ports)})")
+        return path, port
+    virtual = getattr(model, "_virtual", {})
+    ep = Endpoint(path, port)
+    if ep in virtual:
+        return virtual[ep].block, virtual[ep].port
+    close = difflib.get_close_matches(path, list(by_path), n=3)
+    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+    raise KeyError(f"no signal '{text}': no block '{path}'{hint}")
+
+
+def _log_signals(model: Model, by_path: dict[str, Node]) -> list[LogSignal]:
+    out: list[LogSignal] = []
+    dt = model.solver["dt"]
+    if model.log["signals"] is None:
+        for node in by_path.values():
+            for o in node.out_ports:
+                unit = node.block.output_ports()[o].unit
+                out.append(LogSignal(f"{node.path}/{o}", f"{node.path}.{o}", node.out_slices[o], unit,
+                                     node.rate.describe(dt)))
+        return out
+    seen = set()
+    for text, loc in zip(model.log["signals"], model.log["signal_locs"]):
+        try:
+            path, port = resolve_signal(model, by_path, text)
+        except KeyError as exc:
+            raise DiagramError(f"log: {exc.args[0]}", loc) from None
+        name = text.replace(".", "/") if "." in text else (text if "/" in text else f"{path}/{port}")
+        if name in seen:
+            raise DiagramError(f"log: signal '{text}' listed twice", loc)
+        seen.add(name)
+        node = by_path[path]
+        out.append(LogSignal(name, text, node.out_slices[port], node.block.output_ports()[port].unit,
+                             node.rate.describe(dt)))
+    return out

@@ -1,0 +1,110 @@
+"""A small safe evaluator for parameter expressions: arithmetic, names, a few math functions.
+
+Expressions are parsed with :mod:`ast` and only allow-listed nodes are evaluated; nothing is
+ever passed to ``eval``. Lists (``[1, 2*a]``) give vectors, nested lists matrices.
+"""
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from typing import Any, Mapping
+
+import numpy as np
+
+FUNCTIONS: dict[str, Any] = {
+    "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "log10": math.log10, "log2": math.log2,
+    "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
+    "atan": math.atan, "atan2": math.atan2, "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
+    "abs": abs, "min": min, "max": max, "floor": math.floor, "ceil": math.ceil, "round": round,
+    "hypot": math.hypot, "radians": math.radians, "degrees": math.degrees,
+}
+CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e, "inf": math.inf}
+
+_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+           ast.Pow: operator.pow, ast.Mod: operator.mod, ast.FloorDiv: operator.floordiv}
+_UNOPS = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+class ExpressionError(ValueError):
+    """An expression that is malformed, unsafe or refers to an unknown name."""
+
+
+def _describe(node: ast.AST) -> str:
+    if isinstance(node, ast.Attribute):
+        return "attribute access is not allowed"
+    if isinstance(node, ast.Subscript):
+        return "subscripts are not allowed"
+    if isinstance(node, ast.Lambda):
+        return "lambda is not allowed"
+    return f"'{type(node).__name__}' is not allowed"
+
+
+def names_in(text: str) -> set[str]:
+    """The free names an expression refers to (for dependency tracking)."""
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError:
+        return set()
+    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - set(FUNCTIONS) - set(CONSTANTS)
+
+
+def evaluate(text: str, names: Mapping[str, Any]) -> Any:
+    """Evaluate a parameter expression with the given names in scope.
+
+    Returns a float, a bool, a nested list of floats, or a string literal.
+    Raises :class:`ExpressionError` with a message fit to show the user.
+    """
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ExpressionError(f"invalid expression '{text}': {exc.msg}") from None
+
+    def ev(node: ast.AST) -> Any:
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant):
+            if isinstance(node.value, (int, float, bool, str)):
+                return node.value
+            raise ExpressionError(f"constant {node.value!r} is not allowed")
+        if isinstance(node, ast.Name):
+            if node.id in names:
+                return names[node.id]
+            if node.id in CONSTANTS:
+                return CONSTANTS[node.id]
+            if node.id.startswith("__") or node.id in FUNCTIONS:
+                raise ExpressionError(f"name '{node.id}' is not allowed here")
+            raise ExpressionError(f"unknown name '{node.id}' in expression '{text}'")
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+            left, right = ev(node.left), ev(node.right)
+            if isinstance(left, list) or isinstance(right, list):
+                return (_BINOPS[type(node.op)](np.asarray(left, float), np.asarray(right, float))).tolist()
+            return _BINOPS[type(node.op)](left, right)
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
+            val = ev(node.operand)
+            if isinstance(val, list):
+                return (_UNOPS[type(node.op)](np.asarray(val, float))).tolist()
+            return _UNOPS[type(node.op)](val)
+        if isinstance(node, (ast.List, ast.Tuple)):
+            return [ev(e) for e in node.elts]
+        if isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name):
+                raise ExpressionError(f"unsafe expression '{text}': {_describe(node.func)}")
+            fname = node.func.id
+            if fname not in FUNCTIONS:
+                raise ExpressionError(
+                    f"unsafe expression '{text}': call to '{fname}' is not allowed "
+                    f"(allowed: {', '.join(sorted(FUNCTIONS))})")
+            if node.keywords:
+                raise ExpressionError(f"keyword arguments are not allowed in '{text}'")
+            return FUNCTIONS[fname](*[ev(a) for a in node.args])
+        raise ExpressionError(f"unsafe expression '{text}': {_describe(node)}")
+
+    try:
+        return ev(tree)
+    except ExpressionError:
+        raise
+    except RecursionError:
+        raise ExpressionError(f"expression '{text[:40]}...' is nested too deeply") from None
+    except (ArithmeticError, ValueError, TypeError, OverflowError) as exc:
+        raise ExpressionError(f"cannot evaluate '{text}': {exc}") from None

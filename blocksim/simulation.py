@@ -1,0 +1,417 @@
+"""A compiled diagram: reset, advance, read and write signals, change parameters, snapshot,
+and run in chunks with HDF5 logging, progress and NaN/Inf detection."""
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .compiler import Layout, Node, resolve_signal
+from .errors import DiagramError, SimulationError
+from .h5log import H5Log
+
+CHUNK_SECONDS = 0.1          # simulated time between flushes, progress and Ctrl-C checks
+MIN_CHUNK_STEPS = 100_000    # ... but never fewer base steps than this (keeps Python overhead negligible)
+
+
+class Interrupted(Exception):
+    """A run stopped by Ctrl-C or SIGTERM; the log holds every flushed chunk."""
+
+    def __init__(self, t: float, path: str | None, rows: int):
+        super().__init__(f"interrupted at t = {t:.6g} s")
+        self.t, self.path, self.rows = t, path, rows
+
+
+@dataclass
+class Snapshot:
+    """The whole state of a simulation at one step (restore gives a bit-identical continuation)."""
+
+    k: int
+    mem: np.ndarray      # signals, states, parameters and scratch
+    seed: int
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the log path (or the log in memory), the steps and the wall time."""
+
+    steps: int
+    t_end: float
+    wall_s: float
+    path: str | None = None
+    time: np.ndarray | None = None
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        key = name.replace(".", "/")
+        if key in self.signals:
+            return self.signals[key]
+        raise KeyError(f"signal '{name}' was not logged (logged: {', '.join(self.signals)})")
+
+
+def _seed_for(seed: int, path: str) -> int:
+    """A per-block seed from the run seed and the block's path (stable across runs and machines)."""
+    digest = hashlib.sha256(f"{seed}:{path}".encode()).digest()
+    return int.from_bytes(digest[:6], "little")
+
+
+class Simulation:
+    """A diagram compiled to one numba schedule. Create with ``blocksim.load(...).compile()``."""
+
+    def __init__(self, layout: Layout, module, source: str, digest: str, overrides: dict[str, Any]):
+        self.layout = layout
+        self.model = layout.model
+        self.module = module
+        self.source = source
+        self.digest = digest
+        self.overrides: dict[str, Any] = dict(overrides)
+        self.dt = layout.dt
+        self.stop_time = float(self.model.solver["stop_time"])
+        self._by_path = {n.path: n for n in layout.nodes}
+        m = module
+        self.mem = np.zeros(m.N_MEM)     # signals, states, parameters and scratch, one array
+        self.sig = self.mem[m.O_SIG:m.O_SIG + m.N_SIG]
+        self.x = self.mem[m.O_X:m.O_X + m.N_X]
+        self.z = self.mem[m.O_Z:m.O_Z + m.N_Z]
+        self.p = self.mem[m.O_P:m.O_P + m.N_P]
+        self.ub = self.mem[m.O_UB:m.O_UB + m.N_UB]
+        for node in layout.nodes:
+            self.p[slice(*node.p_slice)] = node._packed
+        self.k = 0
+        self.seed = self.model.seed
+        self.reset(self.model.seed)
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """The current time (the next step to compute)."""
+        return self.k * self.dt
+
+    def _initial_states(self, seed: int, nodes_values=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sig = np.zeros(self.layout.n_sig)
+        x = np.zeros(self.layout.n_x)
+        z = np.zeros(self.layout.n_z)
+        for node in self.layout.nodes:
+            bseed = _seed_for(seed, node.path)
+            x0 = np.asarray(node.block.initial_x(bseed), dtype=float).ravel()
+            z0 = np.asarray(node.block.initial_z(bseed), dtype=float).ravel()
+            if x0.size != node.block.n_x or z0.size != node.block.n_z:
+                raise DiagramError(f"block '{node.path}': initial state has {x0.size}+{z0.size} values, expected "
+                                   f"{node.block.n_x}+{node.block.n_z} (check the initial-condition parameter's "
+                                   "length)", node.spec.loc)
+            x[slice(*node.x_slice)] = x0
+            z[slice(*node.z_slice)] = z0
+            if node.external:
+                sig[slice(*node.y_slice)] = node.block.initial_output()
+        return sig, x, z
+
+    def reset(self, seed: int | None = None) -> None:
+        """Back to t = 0 with initial states (from the current parameter values) and ``seed``."""
+        self.seed = self.model.seed if seed is None else int(seed)
+        self.sig[:], self.x[:], self.z[:] = self._initial_states(self.seed)
+        self.k = 0
+        self.module.outputs_at(0, self.dt, self.mem)
+
+    def snapshot(self) -> Snapshot:
+        """Copy the whole state."""
+        return Snapshot(self.k, self.mem.copy(), self.seed)
+
+    def restore(self, snap: Snapshot) -> None:
+        """Return to a snapshot's state exactly."""
+        self.k = snap.k
+        self.mem[:] = snap.mem
+        self.seed = snap.seed
+
+    # -- signals and inputs ----------------------------------------------------------------
+    def _signal_slice(self, name: str) -> slice:
+        try:
+            path, port = resolve_signal(self.model, self._by_path, name)
+        except KeyError as exc:
+            raise KeyError(exc.args[0]) from None
+        return slice(*self._by_path[path].out_slices[port])
+
+    def signal(self, name: str) -> np.ndarray:
+        """The current value of an output, by ``block.port`` (``sub/block.port``); a copy."""
+        return self.sig[self._signal_slice(name)].copy()
+
+    def signal_view(self, name: str) -> np.ndarray:
+        """A live view of an output's slot in the signal array (no copy; for tight Python loops)."""
+        return self.sig[self._signal_slice(name)]
+
+    def set_input(self, name: str, value: Any) -> None:
+        """Write an external input (a ``ports.Inport`` block, by its path); held until the next write.
+        Outputs that depend on it are recomputed at the start of the next step."""
+        node = self._by_path.get(name.split(".")[0])
+        if node is None or not node.external:
+            known = [n.path for n in self.layout.nodes if n.external]
+            raise KeyError(f"no external input '{name}' (inputs: {', '.join(known) or 'none'})")
+        sl = slice(*node.y_slice)
+        self.sig[sl] = np.broadcast_to(np.asarray(value, dtype=float), (sl.stop - sl.start,))
+
+    # -- parameters ------------------------------------------------------------------------
+    def get_param(self, name: str) -> Any:
+        """A block parameter's current value, ``path.param``."""
+        path, _, pname = name.rpartition(".")
+        node = self._by_path.get(path)
+        if node is None or pname not in node.block.values:
+            raise KeyError(f"no block parameter '{name}'")
+        return node.block.values[pname]
+
+    def _packed_for(self, overrides: dict[str, Any]) -> tuple[np.ndarray, list[tuple[Node, dict]]]:
+        values = self.model.evaluate(overrides)
+        p = self.p.copy()
+        changed = []
+        for node in self.layout.nodes:
+            new = values[node.path]
+            old = node.block.values
+            for pname, spec in node.cls.params.items():
+                if spec.structural and not _equal(old[pname], new[pname]):
+                    raise SimulationError(f"parameter '{node.path}.{pname}' is structural (it shapes the compiled "
+                                          "schedule): recompile with model.compile(overrides) to change it")
+            if any(not _equal(old[k], new[k]) for k in new):
+                saved = node.block.values
+                node.block.values = new
+                try:
+                    packed = np.asarray(node.block.pack(), dtype=float).ravel()
+                finally:
+                    node.block.values = saved
+                if packed.size != node.p_slice[1] - node.p_slice[0]:
+                    raise SimulationError(f"block '{node.path}': the new value changes the parameter layout "
+                                          f"({packed.size} numbers instead of {node.p_slice[1] - node.p_slice[0]}); "
+                                          "recompile to change it")
+                p[slice(*node.p_slice)] = packed
+                changed.append((node, new))
+        return p, changed
+
+    def set_param(self, name: str, value: Any) -> None:
+        """Change a diagram parameter (``NAME``) or a block parameter (``path.param``) without
+        recompiling. Initial conditions take effect at the next :meth:`reset`."""
+        self.set_params({name: value})
+
+    def set_params(self, values: dict[str, Any]) -> None:
+        """Change several parameters at once (see :meth:`set_param`)."""
+        merged = {**self.overrides, **values}
+        try:
+            p, changed = self._packed_for(merged)
+        except DiagramError as exc:
+            raise SimulationError(exc.message) from None
+        self.p[:] = p
+        for node, new in changed:
+            node.block.values = new
+        self.overrides = merged
+
+    # -- stepping --------------------------------------------------------------------------
+    def advance(self, n_steps: int) -> None:
+        """Advance by ``n_steps`` base steps without logging; signals then hold the outputs at the new time."""
+        if n_steps <= 0:
+            return
+        empty = np.zeros((1, 1))
+        self.module.chunk(self.k, int(n_steps), self.dt, self.mem, empty, False, 1)
+        self.k += int(n_steps)
+        self.module.outputs_at(self.k, self.dt, self.mem)
+
+    def _chunk_steps(self) -> int:
+        return max(MIN_CHUNK_STEPS, int(round(CHUNK_SECONDS / self.dt)))
+
+    def _check_finite(self, snap: Snapshot, n: int) -> None:
+        """After a chunk: if anything went NaN/Inf, replay it step by step to name the first block and port."""
+        if np.isfinite(self.sig).all() and np.isfinite(self.x).all() and np.isfinite(self.z).all():
+            return
+        self.restore(snap)
+        empty = np.zeros((1, 1))
+        for i in range(n):
+            k = self.k
+            self.module.outputs_at(k, self.dt, self.mem)
+            bad = self._first_bad()
+            if bad:
+                raise SimulationError(f"{bad} became {'NaN' if bad.endswith('NaN') else 'non-finite'} at t = "
+                                      f"{k * self.dt:.9g} s (step {k})".replace(" NaN became NaN", " became NaN"))
+            self.module.chunk(k, 1, self.dt, self.mem, empty, False, 1)
+            self.k += 1
+            bad = self._first_bad()
+            if bad:
+                raise SimulationError(f"{bad} became non-finite during the step from t = {k * self.dt:.9g} s "
+                                      f"(step {k})")
+        raise SimulationError("a value became non-finite and could not be traced to a block")
+
+    def _first_bad(self) -> str:
+        for node in self.layout.nodes:
+            for o, (a, b) in node.out_slices.items():
+                if not np.isfinite(self.sig[a:b]).all():
+                    return f"output '{o}' of block '{node.path}' ({node.cls.type_name})"
+            if node.block.n_x and not np.isfinite(self.x[slice(*node.x_slice)]).all():
+                return f"a continuous state of block '{node.path}' ({node.cls.type_name})"
+            if node.block.n_z and not np.isfinite(self.z[slice(*node.z_slice)]).all():
+                return f"a discrete state of block '{node.path}' ({node.cls.type_name})"
+        return ""
+
+    def run(self, stop_time: float | None = None, log: str | None | bool = None, seed: int | None = None,
+            progress: bool | None = None, decimation: int | None = None, reset: bool = True) -> RunResult:
+        """Run from t = 0 (``reset=True``) or from now, to ``stop_time``.
+
+        ``log``: an HDF5 path; ``None`` keeps the log in memory (``RunResult.signals``); ``False`` logs nothing.
+        Raises :class:`Interrupted` on Ctrl-C/SIGTERM (the file holds every flushed chunk) and
+        :class:`SimulationError` on NaN/Inf, naming the block, the port and the time.
+        """
+        stop = self.stop_time if stop_time is None else float(stop_time)
+        if reset:
+            self.reset(seed)
+        dec = int(decimation or self.model.log["decimation"])
+        total = int(round(stop / self.dt)) + 1 - self.k   # steps 0..N inclusive: the log ends at stop_time
+        total = max(total, 0)
+        writer = H5Log(log, self.layout, self.seed, stop, dec, self.overrides) if isinstance(log, str) else None
+        keep = log is None
+        chunk = self._chunk_steps()
+        ncols = self.module.N_LOG
+        k_first = self.k
+        if keep:   # the whole log in one array, filled in place chunk by chunk
+            n_rows = _hits(k_first, k_first + total, dec)
+            data = np.empty((n_rows + 1, ncols))
+        else:
+            buf = self._log_buffer(chunk // dec + 2, ncols)
+        bar = _progress(progress, total, self.dt)
+        start = _time.perf_counter()
+        done = 0
+        rows_total = 0
+        try:
+            while done < total:
+                n = min(chunk, total - done)
+                snap = self.snapshot()
+                target = data[rows_total:] if keep else buf
+                rows = self.module.chunk(self.k, n, self.dt, self.mem, target, log is not False, dec)
+                self.k += n
+                done += n
+                self._check_finite(snap, n)
+                if writer is not None:
+                    writer.append(buf[:rows])
+                rows_total += rows
+                if bar is not None:
+                    bar.update(n)
+        except KeyboardInterrupt:
+            if writer is not None:
+                writer.close(False, self.t)
+            raise Interrupted(self.t, writer.path if writer else None, rows_total) from None
+        except BaseException:
+            if writer is not None:
+                writer.close(False, self.t)
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = _time.perf_counter() - start
+        self.module.outputs_at(self.k, self.dt, self.mem)
+        result = RunResult(steps=total, t_end=self.t, wall_s=wall)
+        if writer is not None:
+            writer.close(True, (self.k - 1) * self.dt)
+            result.path = writer.path
+        elif keep:
+            data = data[:rows_total]
+            result.time, result.signals = data[:, 0], _split(self.layout, data)
+        return result
+
+    def _log_buffer(self, rows: int, cols: int) -> np.ndarray:
+        buf = getattr(self, "_buf", None)
+        if buf is None or buf.shape != (rows, cols):
+            buf = self._buf = np.zeros((rows, cols))
+        return buf
+
+    # -- batches ---------------------------------------------------------------------------
+    def run_batch(self, param_sets: Sequence[dict[str, Any]], stop_time: float | None = None,
+                  logs: Sequence[str | None] | None = None, seeds: Sequence[int] | None = None) -> list[RunResult]:
+        """Run one member per parameter set in one call (numba ``prange`` over the members), each
+        from t = 0 with its own parameters, seed and log (an HDF5 path, or None for memory)."""
+        B = len(param_sets)
+        if B == 0:
+            return []
+        stop = self.stop_time if stop_time is None else float(stop_time)
+        seeds = list(seeds) if seeds is not None else [self.model.seed] * B
+        logs = list(logs) if logs is not None else [None] * B
+        if len(seeds) != B or len(logs) != B:
+            raise ValueError("seeds and logs need one entry per parameter set")
+        L = self.layout
+        m = self.module
+        MEM = np.zeros((B, m.N_MEM))
+        saved = self.snapshot()
+        for b, ps in enumerate(param_sets):
+            try:
+                MEM[b, m.O_P:m.O_P + m.N_P], _ = self._packed_for({**self.overrides, **ps})
+            except DiagramError as exc:
+                raise SimulationError(f"batch member {b}: {exc.message}") from None
+            sig, x, z = self._initial_states(seeds[b])
+            MEM[b, m.O_SIG:m.O_SIG + m.N_SIG], MEM[b, m.O_X:m.O_X + m.N_X], MEM[b, m.O_Z:m.O_Z + m.N_Z] = sig, x, z
+        dec = int(self.model.log["decimation"])
+        total = int(round(stop / self.dt)) + 1
+        chunk = self._chunk_steps()
+        ncols = m.N_LOG
+        LOG = np.zeros((B, chunk // dec + 2, ncols))
+        ROWS = np.zeros(B, dtype=np.int64)
+        writers = [H5Log(lg, L, seeds[b], stop, dec, {**self.overrides, **param_sets[b]}) if lg else None
+                   for b, lg in enumerate(logs)]
+        pieces: list[list[np.ndarray]] = [[] for _ in range(B)]
+        start = _time.perf_counter()
+        done = 0
+        try:
+            while done < total:
+                n = min(chunk, total - done)
+                self.module.chunk_batch(done, n, self.dt, MEM, LOG, True, dec, ROWS)
+                done += n
+                for b in range(B):
+                    if writers[b] is not None:
+                        writers[b].append(LOG[b, :ROWS[b]])
+                    else:
+                        pieces[b].append(LOG[b, :ROWS[b]].copy())
+                bad = [b for b in range(B) if not np.isfinite(MEM[b, :m.O_UB]).all()]
+                if bad:
+                    raise SimulationError(f"batch member {bad[0]} became non-finite before t = {done * self.dt:.6g} "
+                                          "s; run it alone to name the block")
+        finally:
+            for b, w in enumerate(writers):
+                if w is not None:
+                    w.close(done >= total, (done - 1) * self.dt)
+        wall = _time.perf_counter() - start
+        self.restore(saved)
+        results = []
+        for b in range(B):
+            r = RunResult(steps=total, t_end=total * self.dt, wall_s=wall, path=logs[b])
+            if writers[b] is None:
+                data = np.concatenate(pieces[b])
+                r.time, r.signals = data[:, 0].copy(), _split(L, data)
+            results.append(r)
+        return results
+
+
+def _split(layout: Layout, data: np.ndarray) -> dict[str, np.ndarray]:
+    """Each logged signal as a view of the log's columns."""
+    out = {}
+    col = 1
+    for s in layout.log_signals:
+        w = s.sig[1] - s.sig[0]
+        out[s.name] = data[:, col] if w == 1 else data[:, col:col + w]
+        col += w
+    return out
+
+
+def _hits(k_start: int, k_stop: int, dec: int) -> int:
+    """How many k in [k_start, k_stop) are multiples of dec (the rows a log gets)."""
+    return (k_stop - 1) // dec - (k_start - 1) // dec if k_stop > k_start else 0
+
+
+def _equal(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(np.asarray(a), np.asarray(b))
+    return a == b
+
+
+def _progress(flag: bool | None, total: int, dt: float):
+    if flag is None:
+        flag = sys.stderr.isatty()
+    if not flag or total < 1:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, leave=False,
+                desc="simulating")

@@ -1,0 +1,104 @@
+"""YAML loading that keeps every node's line and column, with ``yaml.safe_load`` semantics."""
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+
+from .errors import DiagramError, Location
+
+
+class MarkedDict(dict):
+    """A mapping that remembers where it and each of its keys and values stand in the file."""
+
+    loc: Location
+    key_locs: dict
+    value_locs: dict
+
+
+class MarkedList(list):
+    """A sequence that remembers where it and each of its items stand in the file."""
+
+    loc: Location
+    item_locs: list
+
+
+def _loc(file: str, node: yaml.Node) -> Location:
+    return Location(file, node.start_mark.line + 1, node.start_mark.column + 1)
+
+
+def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node) -> Any:
+    if isinstance(node, yaml.MappingNode):
+        loader.flatten_mapping(node)
+        out = MarkedDict()
+        out.loc, out.key_locs, out.value_locs = _loc(file, node), {}, {}
+        for key_node, value_node in node.value:
+            key = _convert(file, loader, key_node)
+            try:
+                hash(key)
+            except TypeError:
+                raise DiagramError("a mapping key must be a plain value", _loc(file, key_node)) from None
+            if key in out:
+                raise DiagramError(f"duplicate key '{key}'", _loc(file, key_node))
+            out[key] = _convert(file, loader, value_node)
+            out.key_locs[key] = _loc(file, key_node)
+            out.value_locs[key] = _loc(file, value_node)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        out = MarkedList(_convert(file, loader, n) for n in node.value)
+        out.loc = _loc(file, node)
+        out.item_locs = [_loc(file, n) for n in node.value]
+        return out
+    return loader.construct_object(node, deep=True)
+
+
+def load_yaml_text(text: str, file: str) -> Any:
+    """Parse YAML text with the safe loader, returning Marked containers; syntax errors become DiagramError."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            raise DiagramError("the file is empty", Location(file, 1, 1))
+        return _convert(file, loader, node)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        loc = Location(file, mark.line + 1, mark.column + 1) if mark else Location(file)
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise DiagramError(f"YAML syntax error: {problem}", loc) from None
+    except yaml.YAMLError as exc:
+        raise DiagramError(f"YAML error: {exc}", Location(file)) from None
+    finally:
+        loader.dispose()
+
+
+def load_yaml_file(path: str) -> tuple[Any, str]:
+    """Read and parse one diagram file; returns (data, text)."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise DiagramError(f"file not found: {path}") from None
+    except OSError as exc:
+        raise DiagramError(f"cannot read {path}: {exc.strerror}") from None
+    return load_yaml_text(text, path), text
+
+
+def value_loc(container: Any, key: Any, default: Location) -> Location:
+    """The location of ``container[key]`` when known, else ``default``."""
+    if isinstance(container, MarkedDict):
+        return container.value_locs.get(key, default)
+    if isinstance(container, MarkedList) and isinstance(key, int) and key < len(container.item_locs):
+        return container.item_locs[key]
+    return default
+
+
+def key_loc(container: Any, key: Any, default: Location) -> Location:
+    """The location of the key ``key`` in a mapping when known, else ``default``."""
+    if isinstance(container, MarkedDict):
+        return container.key_locs.get(key, default)
+    return default
+
+
+def loc_of(obj: Any, default: Location) -> Location:
+    """The location of a Marked container itself."""
+    return getattr(obj, "loc", default)

@@ -1,0 +1,1 @@
+"""Controller blocks and their training code (PI, dq-decoupling, DRL agent): later issues."""

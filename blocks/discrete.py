@@ -470,11 +470,14 @@ class TransferFunction(Block):
         return np.concatenate([[float(b.size - 1)], b, a[1:]])
 
     # p = [n, b_0 … b_n, a_1 … a_n]; z = n states per element
+    # The order comes from z.size (a constant in the compiled schedule), not from p, so the
+    # loops unroll; p[0] still records it for readers of the packed array.
     @staticmethod
     def output(t, x, z, u, p, y):
-        m = int(p[0])
+        n = y.size
+        m = z.size // n
         b0 = p[1]
-        for c in range(y.size):
+        for c in range(n):
             acc = 0.0
             if m > 0:
                 acc = z[c * m]
@@ -484,7 +487,8 @@ class TransferFunction(Block):
 
     @staticmethod
     def update(t, x, z, u, p):
-        m = int(p[0])
+        n = u.size
+        m = z.size // n if n > 0 else 0
         if m == 0:
             return
         b0 = p[1]
@@ -640,18 +644,25 @@ class PID(Block):
         return z
 
     # p = [anti-windup, kp, ki, kd, N, lower, upper, kb, T]; z = [I[n], F[n]]
+    # The derivative and the limits sit behind branches: with kd = 0 or no limit hit they cost
+    # nothing on the step's critical path (a PI in a tight loop runs about twice as fast).
     @staticmethod
     def output(t, x, z, u, p, y):
         n = y.size
         kp = p[1]
         kd = p[3]
-        nf = p[4]
         lo = p[5]
         hi = p[6]
         for i in range(n):
             e = u[i]
-            d = nf * (kd * e - z[n + i])
-            y[i] = min(max(kp * e + z[i] + d, lo), hi)
+            v = kp * e + z[i]
+            if kd != 0.0:
+                v += p[4] * (kd * e - z[n + i])
+            if v > hi:
+                v = hi
+            elif v < lo:
+                v = lo
+            y[i] = v
 
     @staticmethod
     def update(t, x, z, u, p):
@@ -660,21 +671,26 @@ class PID(Block):
         kp = p[1]
         ki = p[2]
         kd = p[3]
-        nf = p[4]
         lo = p[5]
         hi = p[6]
-        kb = p[7]
         ts = p[8]
         for i in range(n):
             e = u[i]
-            d = nf * (kd * e - z[n + i])
-            v = kp * e + z[i] + d
-            us = min(max(v, lo), hi)
+            v = kp * e + z[i]
+            if kd != 0.0:
+                d = p[4] * (kd * e - z[n + i])
+                v += d
+                z[n + i] += ts * d
             g = ki * e
-            if aw == 1.0:
-                if (v - us) * g > 0.0:
-                    g = 0.0
-            elif aw == 2.0:
-                g += kb * (us - v)
+            if aw != 0.0:
+                us = v
+                if v > hi:
+                    us = hi
+                elif v < lo:
+                    us = lo
+                if aw == 1.0:
+                    if (v - us) * g > 0.0:
+                        g = 0.0
+                else:
+                    g += p[7] * (us - v)
             z[i] += ts * g
-            z[n + i] += ts * d

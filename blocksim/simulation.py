@@ -84,6 +84,8 @@ class Simulation:
             self.p[slice(*node.p_slice)] = node._packed
         self.k = 0
         self.seed = self.model.seed
+        # Compile (or load from numba's cache) now, so that no run's timing includes it.
+        self.module.chunk(0, 0, self.dt, self.mem, np.zeros((1, 1)), False, 1)
         self.reset(self.model.seed)
 
     # -- state -----------------------------------------------------------------------------

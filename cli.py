@@ -1,0 +1,220 @@
+"""The ``blocksim`` command: run, check, blocks, plot, graph and golden.
+
+A mistake in a diagram prints ``FILE:LINE:COL: error: ...`` and exits 2 (no traceback);
+a run stopped by Ctrl-C or SIGTERM keeps every flushed chunk in its HDF5 file and exits 130.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from typing import Sequence
+
+EXIT_MISMATCH = 1
+EXIT_DIAGRAM = 2
+EXIT_INTERRUPTED = 130
+
+
+def _overrides(items: Sequence[str] | None) -> dict[str, str]:
+    from blocksim.errors import DiagramError, Location
+    out: dict[str, str] = {}
+    for item in items or []:
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise DiagramError(f"--set expects NAME=VALUE, got '{item}'", Location("--set"))
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _load(path: str, sets: Sequence[str] | None):
+    import blocksim
+    overrides = _overrides(sets)
+    model = blocksim.load(path, overrides)
+    return model, overrides
+
+
+def _log_path(model, out: str | None) -> str:
+    if out:
+        return out
+    template = model.log.get("file") or "runs/{name}.h5"
+    return template.format(name=model.name)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    model, overrides = _load(args.diagram, args.set)
+    t0 = time.perf_counter()
+    sim = model.compile(overrides)
+    compile_s = time.perf_counter() - t0
+    path = _log_path(model, args.out)
+    stop = args.stop_time if args.stop_time is not None else sim.stop_time
+    result = sim.run(stop_time=stop, log=path, seed=args.seed, progress=None if not args.no_progress else False)
+    rtf = stop / result.wall_s if result.wall_s > 0 else float("inf")
+    print(f"{model.name}: {result.steps} steps of {sim.dt:g} s to t = {stop:g} s ({model.solver['method']}) in "
+          f"{result.wall_s:.3f} s ({result.steps / max(result.wall_s, 1e-12):.3g} steps/s, {rtf:.3g}x real time; "
+          f"compile {compile_s:.2f} s)")
+    print(f"log: {path}  ({len(sim.layout.log_signals)} signals, seed {sim.seed})")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from blocksim.compiler import build_layout
+    model, overrides = _load(args.diagram, args.set)
+    layout = build_layout(model, overrides)
+    print(f"{model.file}: diagram '{model.name}' is valid: {len(layout.nodes)} blocks, solver "
+          f"{layout.method}, dt = {layout.dt:g} s, stop_time = {model.solver['stop_time']:g} s")
+    print(f"{layout.n_sig} signals, {layout.n_x} continuous states, {layout.n_z} discrete states, "
+          f"{layout.n_p} parameters")
+    print("execution order:")
+    width = max(len(n.path) for n in layout.nodes)
+    twidth = max(len(n.cls.type_name) for n in layout.nodes)
+    for i, n in enumerate(layout.nodes):
+        ft = [p for p, spec in n.in_ports.items() if spec.feedthrough]
+        print(f"  {i:3d}  {n.path:<{width}}  {n.cls.type_name:<{twidth}}  {n.rate.describe(layout.dt):<28}"
+              f"  feedthrough: {', '.join(ft) or '-'}")
+    return 0
+
+
+def cmd_blocks(args: argparse.Namespace) -> int:
+    from blocksim.docs import block_reference_markdown, block_listing
+    if args.markdown is not None:
+        path = args.markdown or os.path.join("docs", "blocks.md")
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(block_reference_markdown())
+        print(f"wrote {path}")
+        return 0
+    print(block_listing())
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from blocksim.plotting import plot_signals
+    if not os.path.exists(args.h5):
+        print(f"{args.h5}: error: no such file", file=sys.stderr)
+        return EXIT_DIAGRAM
+    try:
+        plot_signals(args.h5, args.signals, args.output)
+    except KeyError as exc:
+        print(f"{args.h5}: error: {exc.args[0]}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from blocksim.compiler import build_layout
+    from blocksim.plotting import draw_graph
+    model, overrides = _load(args.diagram, args.set)
+    if not args.output.endswith((".svg", ".png", ".dot")):
+        print(f"{args.output}: error: the output must end in .svg, .png or .dot", file=sys.stderr)
+        return EXIT_DIAGRAM
+    draw_graph(build_layout(model, overrides), args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_golden(args: argparse.Namespace) -> int:
+    from blocksim import golden
+    model, overrides = _load(args.diagram, args.set)
+    sim = model.compile(overrides)
+    if args.action == "record":
+        golden.record(sim, args.golden, rtol=args.rtol, atol=args.atol, stop_time=args.stop_time)
+        print(f"recorded {args.golden} from {args.diagram} (rtol {args.rtol:g}, atol {args.atol:g})")
+        return 0
+    if not os.path.exists(args.golden):
+        print(f"{args.golden}: error: no such golden file", file=sys.stderr)
+        return EXIT_DIAGRAM
+    rows = golden.compare(sim, args.golden)
+    print(golden.format_report(rows))
+    bad = [r for r in rows if not r.ok]
+    print(f"{len(rows) - len(bad)} of {len(rows)} signals within tolerance of {args.golden}")
+    return EXIT_MISMATCH if bad else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from blocksim import __version__
+    parser = argparse.ArgumentParser(prog="blocksim", description="Block-diagram simulator: YAML diagrams compiled "
+                                     "into one numba schedule.")
+    parser.add_argument("--version", action="version", version=f"blocksim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def add_set(p):
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="override a diagram parameter (NAME) or a block parameter (block.param); repeatable")
+
+    p = sub.add_parser("run", help="simulate a diagram and log to HDF5")
+    p.add_argument("diagram")
+    p.add_argument("--out", help="HDF5 log path (default: the diagram's log.file, else runs/{name}.h5)")
+    p.add_argument("--stop-time", type=float, help="simulated seconds (default: the solver's stop_time)")
+    p.add_argument("--seed", type=int, help="random seed (default: the diagram's seed, else 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="validate a diagram and print its sorted schedule")
+    p.add_argument("diagram")
+    add_set(p)
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("blocks", help="list block types with their ports and parameters")
+    p.add_argument("--markdown", nargs="?", const="", metavar="PATH",
+                   help="write the block reference as Markdown (default docs/blocks.md)")
+    p.set_defaults(func=cmd_blocks)
+
+    p = sub.add_parser("plot", help="plot logged signals to PNG")
+    p.add_argument("h5")
+    p.add_argument("signals", nargs="+", metavar="SIGNAL", help="block.port or sub/block.port")
+    p.add_argument("-o", "--output", required=True, help="PNG path")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("graph", help="draw the diagram (rates coloured) to SVG, PNG or DOT")
+    p.add_argument("diagram")
+    p.add_argument("-o", "--output", required=True)
+    add_set(p)
+    p.set_defaults(func=cmd_graph)
+
+    p = sub.add_parser("golden", help="record or compare a golden-waveform reference")
+    p.add_argument("action", choices=["record", "compare"])
+    p.add_argument("diagram")
+    p.add_argument("golden")
+    p.add_argument("--rtol", type=float, default=1e-6, help="record: relative tolerance (of max |signal|)")
+    p.add_argument("--atol", type=float, default=1e-9, help="record: absolute tolerance")
+    p.add_argument("--stop-time", type=float, help="record: simulated seconds")
+    add_set(p)
+    p.set_defaults(func=cmd_golden)
+    return parser
+
+
+def _on_sigterm(signum, frame):  # SIGTERM ends a run like Ctrl-C: flush, close, exit 130
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``blocksim`` console script."""
+    from blocksim.errors import DiagramError, SimulationError
+    from blocksim.simulation import Interrupted
+    args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return args.func(args)
+    except DiagramError as exc:
+        print(exc.format(), file=sys.stderr)
+        return EXIT_DIAGRAM
+    except SimulationError as exc:
+        print(f"{getattr(args, 'diagram', '')}: error: {exc}", file=sys.stderr)
+        return EXIT_MISMATCH
+    except Interrupted as exc:
+        where = f"; {exc.path} holds {exc.rows} samples up to the interruption" if exc.path else ""
+        print(f"blocksim: interrupted at t = {exc.t:.6g} s{where}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        print("blocksim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -84,6 +84,8 @@ class Param:
                     return bool(value)
                 raise ParamError(f"parameter '{name}' must be true or false, got {_show(value)}")
             if kind == "vector":
+                if isinstance(value, np.ndarray):
+                    value = value.tolist()
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
                     value = [value]
                 arr = np.asarray(value, dtype=float) if _is_numeric_list(value) else None
@@ -93,6 +95,8 @@ class Param:
                     self._range(name, float(v))
                 return arr
             if kind == "matrix":
+                if isinstance(value, np.ndarray):
+                    value = value.tolist()
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
                     value = [[value]]
                 if _is_numeric_list(value) and value and not isinstance(value[0], list):

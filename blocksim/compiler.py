@@ -340,8 +340,8 @@ def _rates(model: Model, nodes: dict[str, Node], dt: float) -> None:
             break
     for node in order:
         r = rates[node.path] or Rate("discrete", 1, 0)    # nothing to inherit from: the base rate
-        if r.kind == "continuous" and node.cls.discrete_states:
-            r = Rate("discrete", 1, 0)
+        if r.kind in ("continuous", "constant") and node.cls.discrete_states:
+            r = Rate("discrete", 1, 0)     # a block with discrete states runs at least at the base rate
         node.rate = r
         node.block.period_s = r.period_ticks * dt if r.kind == "discrete" else 0.0
 

@@ -177,11 +177,22 @@ class Simulation:
                                           "schedule): recompile with model.compile(overrides) to change it")
             if any(not _equal(old[k], new[k]) for k in new):
                 saved = node.block.values
+                saved_n = (node.block.n_x, node.block.n_z)
                 node.block.values = new
                 try:
+                    ports = node.block.input_ports()
+                    node.block.configure(dict(node.block.in_widths))
+                    same_shape = (node.block.n_x, node.block.n_z) == saved_n and all(
+                        ports[q].feedthrough == node.in_ports[q].feedthrough for q in node.in_ports)
                     packed = np.asarray(node.block.pack(), dtype=float).ravel()
+                except (ValueError, TypeError) as exc:
+                    raise SimulationError(f"block '{node.path}': {exc}") from None
                 finally:
                     node.block.values = saved
+                    node.block.n_x, node.block.n_z = saved_n
+                if not same_shape:
+                    raise SimulationError(f"block '{node.path}': the new value changes its states or direct "
+                                          "feedthrough, which shape the compiled schedule; recompile to change it")
                 if packed.size != node.p_slice[1] - node.p_slice[0]:
                     raise SimulationError(f"block '{node.path}': the new value changes the parameter layout "
                                           f"({packed.size} numbers instead of {node.p_slice[1] - node.p_slice[0]}); "

@@ -1,0 +1,76 @@
+"""Goldens in tests/golden/: each one is checked against an independent reference, and a fresh
+run of its diagram is compared to it (regression). Re-record with tests/golden/RECORD.md."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from scipy import integrate, signal
+
+import blocksim
+from blocksim import golden
+from blocksim.h5log import read_log
+
+HERE = os.path.dirname(__file__)
+DIAGRAMS = os.path.join(HERE, "diagrams")
+GOLDEN = os.path.join(HERE, "golden")
+NAMES = ["rc_step", "msd", "pi_loop", "multirate"]
+
+
+def _golden(name):
+    return read_log(os.path.join(GOLDEN, f"{name}.h5"))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fresh_run_matches_golden(name):
+    sim = blocksim.load(os.path.join(DIAGRAMS, f"{name}.yaml")).compile()
+    rows = golden.compare(sim, os.path.join(GOLDEN, f"{name}.h5"))
+    assert rows and all(r.ok for r in rows), golden.format_report(rows)
+
+
+def test_rc_golden_against_analytic():
+    t, sig, attrs = _golden("rc_step")
+    rc = 1000.0 * 1.0e-6
+    assert attrs["dt"] == 1.0e-5 and attrs["solver"] == "ode4"
+    np.testing.assert_allclose(t, np.arange(0, 501, 5) * 1e-5, rtol=0, atol=1e-15)
+    # ode4's global error for this step is ~1e-11; 1e-9 leaves room and still catches any ode2-level error
+    assert np.max(np.abs(sig["v/y"] - (1.0 - np.exp(-t / rc)))) < 1e-9
+
+
+def test_msd_golden_against_solve_ivp():
+    t, sig, _ = _golden("msd")
+    m, c, k, f, w = 2.0, 0.8, 50.0, 3.0, 7.0
+
+    def rhs(tt, s):
+        return [s[1], (f * np.sin(w * tt) - c * s[1] - k * s[0]) / m]
+
+    ref = integrate.solve_ivp(rhs, (0, t[-1]), [0.1, 0.0], method="DOP853", t_eval=t, rtol=1e-10, atol=1e-12)
+    err = np.max(np.abs(sig["plant/y"] - ref.y.T))
+    assert err < 1e-8 * np.max(np.abs(ref.y))
+
+
+def test_pi_golden_against_dlsim():
+    t, sig, _ = _golden("pi_loop")
+    ts, kp, ki = 1e-3, 2.0, 5.0
+    # C(z) = kp + ki Ts/(z-1) = (kp z - kp + ki Ts)/(z - 1); G(z) = 0.1/(z - 0.9)
+    cn, cd = np.array([kp, -kp + ki * ts]), np.array([1.0, -1.0])
+    gn, gd = np.array([0.1]), np.array([1.0, -0.9])
+    num = np.polymul(cn, gn)
+    den = np.polyadd(np.polymul(cd, gd), num)
+    _, y = signal.dlsim((num, den, ts), np.ones(t.size))
+    np.testing.assert_allclose(sig["plant/y"], y[:, 0], rtol=0, atol=1e-12)
+    # the controller output u = C e with e = 1 - y
+    _, u = signal.dlsim((np.polymul(cn, gd), den, ts), np.ones(t.size))
+    np.testing.assert_allclose(sig["pi/u"], u[:, 0], rtol=0, atol=1e-12)
+
+
+def test_multirate_golden_sample_by_sample():
+    t, sig, _ = _golden("multirate")
+    k = np.round(t / 1e-3).astype(int)
+    np.testing.assert_allclose(sig["sine/y"], np.sin(2 * np.pi * 7.0 * t), atol=1e-12)
+    held = (k // 10) * 10 * 1e-3                 # last 10 ms hit at or before t
+    np.testing.assert_allclose(sig["zoh/y"], np.sin(2 * np.pi * 7.0 * held), atol=1e-12)
+    count = k // 5 + 1                           # the 5 ms accumulator counts its hits: 1, 2, 3, ...
+    np.testing.assert_array_equal(sig["acc/y"], count.astype(float))
+    np.testing.assert_array_equal(sig["fast/y"], 3.0 * count)

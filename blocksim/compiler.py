@@ -271,6 +271,9 @@ def _widths(model: Model, nodes: dict[str, Node]) -> None:
                 raise DiagramError(f"block '{node.path}': output '{o}' has width {w}", node.spec.loc)
 
 
+_MAX_TICKS = 1e15   # sample periods in base steps must stay exact in int64 and float64 arithmetic
+
+
 def _parse_sample_time(node: Node, dt: float) -> Rate | None:
     spec = node.spec
     raw = spec.sample_time
@@ -287,12 +290,16 @@ def _parse_sample_time(node: Node, dt: float) -> Rate | None:
         from .model import _ScopeEvaluator
         names = _ScopeEvaluator({}).values(spec.scope)
         raw = _resolve(raw, names, loc, f"block '{node.path}' sample_time")
-    period, offset = (raw if isinstance(raw, (list, tuple)) else (raw, 0.0)) if raw is not None else (INHERITED, 0.0)
     if isinstance(raw, (list, tuple)) and len(raw) != 2:
-        raise DiagramError(f"block '{node.path}': sample_time must be a period or [period, offset]", loc)
+        raise DiagramError(f"block '{node.path}': sample_time must be a period or [period, offset], got "
+                           f"{list(raw)!r}", loc)
+    period, offset = (raw if isinstance(raw, (list, tuple)) else (raw, 0.0)) if raw is not None else (INHERITED, 0.0)
     for v in (period, offset):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise DiagramError(f"block '{node.path}': sample_time must be a number, 'inherit' or 'continuous'", loc)
+    if math.isnan(period) or math.isnan(offset) or math.isinf(offset):
+        raise DiagramError(f"block '{node.path}': sample_time must be a number, 'inherit' or 'continuous', got "
+                           f"{raw!r}", loc)
     if period == INHERITED:
         return None
     if period == CONTINUOUS:
@@ -306,6 +313,9 @@ def _parse_sample_time(node: Node, dt: float) -> Rate | None:
         raise DiagramError(f"block '{node.path}': sample_time {period:g} must be > 0, 0 (continuous) or "
                            "-1 (inherited)", loc)
     ticks = period / dt
+    if ticks > _MAX_TICKS:
+        raise DiagramError(f"block '{node.path}': sample time {period:g} s is too long for dt = {dt:g} s "
+                           f"({ticks:.3g} steps; at most {_MAX_TICKS:.0e})", loc)
     if abs(ticks - round(ticks)) > 1e-9 * max(1.0, ticks) or round(ticks) < 1:
         raise DiagramError(f"block '{node.path}': sample time {period:g} s is not a multiple of the base step "
                            f"dt = {dt:g} s ({ticks:.6g} steps)", loc)

@@ -6,6 +6,7 @@ ever passed to ``eval``. Lists (``[1, 2*a]``) give vectors, nested lists matrice
 from __future__ import annotations
 
 import ast
+import difflib
 import math
 import operator
 from typing import Any, Mapping
@@ -40,11 +41,21 @@ def _describe(node: ast.AST) -> str:
     return f"'{type(node).__name__}' is not allowed"
 
 
+def _huge_power(base: Any, exponent: Any) -> bool:
+    """An integer power whose exact value would have more bits than any float64 (Python would
+    compute it exactly, taking minutes for ``10**10**10``)."""
+    if isinstance(base, bool) or isinstance(exponent, bool):
+        return False
+    if not (isinstance(base, int) and isinstance(exponent, int)) or exponent <= 0 or abs(base) <= 1:
+        return False
+    return exponent * math.log2(abs(base)) > 1100
+
+
 def names_in(text: str) -> set[str]:
     """The free names an expression refers to (for dependency tracking)."""
     try:
         tree = ast.parse(text, mode="eval")
-    except SyntaxError:
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return set()
     return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - set(FUNCTIONS) - set(CONSTANTS)
 
@@ -58,7 +69,12 @@ def evaluate(text: str, names: Mapping[str, Any]) -> Any:
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ExpressionError(f"invalid expression '{text}': {exc.msg}") from None
+        shown = f"'{text}'" if text.isprintable() else repr(text)
+        raise ExpressionError(f"invalid expression {shown}: {exc.msg}") from None
+    except ValueError as exc:        # e.g. a NUL character
+        raise ExpressionError(f"invalid expression {text!r}: {exc}") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"expression '{text[:40]}...' is nested too deeply") from None
 
     def ev(node: ast.AST) -> Any:
         if isinstance(node, ast.Expression):
@@ -74,9 +90,17 @@ def evaluate(text: str, names: Mapping[str, Any]) -> Any:
                 return CONSTANTS[node.id]
             if node.id.startswith("__") or node.id in FUNCTIONS:
                 raise ExpressionError(f"name '{node.id}' is not allowed here")
-            raise ExpressionError(f"unknown name '{node.id}' in expression '{text}'")
+            close = difflib.get_close_matches(node.id, [str(n) for n in names] + list(CONSTANTS), n=3)
+            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else \
+                (f" (names defined here: {', '.join(sorted(map(str, names)))})" if names else
+                 " (no parameters are defined here)")
+            raise ExpressionError(f"unknown name '{node.id}' in expression '{text}'{hint}")
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             left, right = ev(node.left), ev(node.right)
+            if isinstance(left, str) or isinstance(right, str):
+                raise ExpressionError(f"cannot evaluate '{text}': text cannot be used in arithmetic")
+            if isinstance(node.op, ast.Pow) and _huge_power(left, right):
+                raise ExpressionError(f"cannot evaluate '{text}': the result is too large")
             if isinstance(left, list) or isinstance(right, list):
                 return (_BINOPS[type(node.op)](np.asarray(left, float), np.asarray(right, float))).tolist()
             return _BINOPS[type(node.op)](left, right)

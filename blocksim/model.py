@@ -8,6 +8,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import importlib
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -141,7 +142,7 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
     for mod in _as_list(root.get("imports", []), root, "imports", top):
         try:
             importlib.import_module(str(mod))
-        except ImportError as exc:
+        except Exception as exc:   # ImportError, ValueError('Empty module name'), errors inside the module
             raise DiagramError(f"cannot import block module '{mod}': {exc}",
                                value_loc(root, "imports", top)) from None
     scope = Scope(file=file, definitions=_mapping(root.get("parameters", {}), root, "parameters", top))
@@ -250,10 +251,16 @@ class _Flattener:
                 continue
             if "file" in spec:
                 raise DiagramError(f"'file' is only for blocks of type 'subsystem'", key_loc(spec, "file", bloc))
+            if ":" in type_name and not all(part.strip() for part in type_name.split(":", 1)):
+                raise DiagramError(f"block '{path}': bad block type '{type_name}': write a registered name such as "
+                                   "'math.Gain', or 'module.path:ClassName'", value_loc(spec, "type", bloc))
             try:
                 cls = registry.lookup(type_name)
             except KeyError as exc:
                 raise DiagramError(f"block '{path}': {exc.args[0]}", value_loc(spec, "type", bloc)) from None
+            except Exception as exc:   # importing 'module:Class' failed in another way
+                raise DiagramError(f"block '{path}': cannot load block type '{type_name}': {exc}",
+                                   value_loc(spec, "type", bloc)) from None
             self.blocks[path] = BlockSpec(
                 path=path, cls=cls, raw_params=dict(params),
                 param_locs={k: value_loc(params, k, bloc) for k in params}, scope=scope,
@@ -402,19 +409,33 @@ class _ScopeEvaluator:
         return names
 
 
+_FLOAT_MAX = 1.7976931348623157e308
+
+
+def _check_size(value: Any, loc: Location, what: str) -> Any:
+    """Refuse integers too large for a float64 (every numeric parameter becomes one)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX:
+        digits = len(str(abs(value)))
+        raise DiagramError(f"{what}: the number ({digits} digits) is too large for a float64", loc)
+    if isinstance(value, list):
+        for v in value:
+            _check_size(v, loc, what)
+    return value
+
+
 def _resolve(raw: Any, names: dict[str, Any], loc: Location, what: str, kind: str = "float") -> Any:
     """Turn a raw YAML value into a number, list or string, evaluating expressions."""
     if kind in ("str", "choice"):
         return raw
     if isinstance(raw, str):
         try:
-            return evaluate(raw, names)
+            return _check_size(evaluate(raw, names), loc, what)
         except ExpressionError as exc:
             raise DiagramError(f"{what}: {exc}", loc) from None
     if isinstance(raw, list):
         return [_resolve(r, names, loc, what, kind) for r in raw]
     if raw is None or isinstance(raw, (int, float, bool)):
-        return raw
+        return _check_size(raw, loc, what)
     raise DiagramError(f"{what}: expected a number, a list or an expression, got {type(raw).__name__}", loc)
 
 
@@ -432,6 +453,12 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
                 close = difflib.get_close_matches(path, list(model.blocks) + list(model.subsystems), n=3)
                 hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
                 raise DiagramError(f"--set {name}: no block '{path}'{hint}", Location(model.file))
+            if path not in model.blocks:   # a subsystem: the name must be one of its parameters
+                defined = _subsystem_parameters(model, path)
+                if pname not in defined:
+                    raise DiagramError(f"--set {name}: subsystem '{path}' has no parameter '{pname}' (its "
+                                       f"parameters: {', '.join(map(str, defined)) or 'none'})",
+                                       Location(model.file))
             if path in model.blocks and pname not in model.blocks[path].cls.params:
                 raise DiagramError(f"--set {name}: block '{path}' ({model.blocks[path].cls.type_name}) has no "
                                    f"parameter '{pname}' (its parameters: "
@@ -454,7 +481,12 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
                 kind = spec.cls.params[pname].kind
                 given[pname] = _resolve(raw, names, Location("--set"), f"block '{path}' parameter '{pname}'", kind)
         try:
-            out[path] = coerce_values(spec.cls, given)
+            try:
+                out[path] = coerce_values(spec.cls, given)
+            except (ArithmeticError, TypeError, ValueError) as exc:
+                if isinstance(exc, ParamError):
+                    raise
+                raise _uncoercible(spec.cls, given) from None
         except ParamError as exc:
             bad = next((p for p in spec.raw_params if f"'{p}'" in str(exc)), None)
             loc = spec.param_locs.get(bad, spec.loc) if bad else spec.loc
@@ -462,6 +494,33 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
                 loc = Location("--set")
             raise DiagramError(f"block '{path}' ({spec.cls.type_name}): {exc}", loc) from None
     return out
+
+
+def _subsystem_parameters(model: Model, path: str) -> list:
+    """The parameter names a subsystem's file defines (found through the scopes of its blocks)."""
+    for spec in model.blocks.values():
+        scope: Scope | None = spec.scope
+        while scope is not None:
+            if scope.path == path:
+                return list(scope.definitions) if isinstance(scope.definitions, dict) else []
+            scope = scope.parent
+    return []
+
+
+def _uncoercible(cls: type[Block], given: dict[str, Any]) -> ParamError:
+    """The parameter whose value made the type check itself fail (e.g. ``int(inf)``), as a ParamError."""
+    for pname, value in given.items():
+        spec = cls.params.get(pname)
+        if spec is None:
+            continue
+        try:
+            spec.coerce(pname, value)
+        except ParamError:
+            continue
+        except (ArithmeticError, TypeError, ValueError):
+            text = repr(value)
+            return ParamError(f"parameter '{pname}' has a bad value {text if len(text) < 60 else text[:57] + '...'}")
+    return ParamError("a parameter has a value that cannot be converted")
 
 
 def parse_set_value(text: str) -> Any:
@@ -489,10 +548,11 @@ def _parse_solver(root: MarkedDict, names: dict[str, Any], top: Location) -> dic
         val = _resolve(raw[key], names, value_loc(raw, key, top), f"solver '{key}'")
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise DiagramError(f"solver '{key}' must be a number", value_loc(raw, key, top))
-        if key == "dt" and not val > 0:
-            raise DiagramError(f"solver 'dt' must be > 0, got {val}", value_loc(raw, key, top))
-        if key == "stop_time" and not val >= 0:
-            raise DiagramError(f"solver 'stop_time' must be >= 0, got {val}", value_loc(raw, key, top))
+        if key == "dt" and not 0 < val < math.inf:
+            raise DiagramError(f"solver 'dt' must be a finite number > 0, got {val}", value_loc(raw, key, top))
+        if key == "stop_time" and not 0 <= val < math.inf:
+            raise DiagramError(f"solver 'stop_time' must be a finite number >= 0, got {val}",
+                               value_loc(raw, key, top))
         out[key] = float(val)
     return out
 

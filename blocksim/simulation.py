@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -34,6 +35,8 @@ class Snapshot:
     k: int
     mem: np.ndarray      # signals, states, parameters and scratch
     seed: int
+    overrides: dict = field(default_factory=dict)
+    values: dict = field(default_factory=dict)   # block path -> parameter values
 
 
 @dataclass
@@ -73,6 +76,7 @@ class Simulation:
         self.dt = layout.dt
         self.stop_time = float(self.model.solver["stop_time"])
         self._by_path = {n.path: n for n in layout.nodes}
+        self._log_cols = np.array([j for s in layout.log_signals for j in range(*s.sig)], dtype=np.int64)
         m = module
         self.mem = np.zeros(m.N_MEM)     # signals, states, parameters and scratch, one array
         self.sig = self.mem[m.O_SIG:m.O_SIG + m.N_SIG]
@@ -94,14 +98,22 @@ class Simulation:
         """The current time (the next step to compute)."""
         return self.k * self.dt
 
-    def _initial_states(self, seed: int, nodes_values=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _initial_states(self, seed: int, values: dict[str, dict] | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Initial signals and states for ``seed``; ``values`` replaces some blocks' parameter values."""
         sig = np.zeros(self.layout.n_sig)
         x = np.zeros(self.layout.n_x)
         z = np.zeros(self.layout.n_z)
         for node in self.layout.nodes:
             bseed = _seed_for(seed, node.path)
-            x0 = np.asarray(node.block.initial_x(bseed), dtype=float).ravel()
-            z0 = np.asarray(node.block.initial_z(bseed), dtype=float).ravel()
+            saved = node.block.values
+            if values and node.path in values:
+                node.block.values = values[node.path]
+            try:
+                x0 = np.asarray(node.block.initial_x(bseed), dtype=float).ravel()
+                z0 = np.asarray(node.block.initial_z(bseed), dtype=float).ravel()
+            finally:
+                node.block.values = saved
             if x0.size != node.block.n_x or z0.size != node.block.n_z:
                 raise DiagramError(f"block '{node.path}': initial state has {x0.size}+{z0.size} values, expected "
                                    f"{node.block.n_x}+{node.block.n_z} (check the initial-condition parameter's "
@@ -121,13 +133,17 @@ class Simulation:
 
     def snapshot(self) -> Snapshot:
         """Copy the whole state."""
-        return Snapshot(self.k, self.mem.copy(), self.seed)
+        return Snapshot(self.k, self.mem.copy(), self.seed, dict(self.overrides),
+                        {n.path: n.block.values for n in self.layout.nodes})
 
     def restore(self, snap: Snapshot) -> None:
         """Return to a snapshot's state exactly."""
         self.k = snap.k
         self.mem[:] = snap.mem
         self.seed = snap.seed
+        self.overrides = dict(snap.overrides)
+        for node in self.layout.nodes:
+            node.block.values = snap.values.get(node.path, node.block.values)
 
     # -- signals and inputs ----------------------------------------------------------------
     def _signal_slice(self, name: str) -> slice:
@@ -263,11 +279,13 @@ class Simulation:
                 return f"a discrete state of block '{node.path}' ({node.cls.type_name})"
         return ""
 
-    def run(self, stop_time: float | None = None, log: str | None | bool = None, seed: int | None = None,
-            progress: bool | None = None, decimation: int | None = None, reset: bool = True) -> RunResult:
+    def run(self, stop_time: float | None = None, log: str | os.PathLike | None | bool = None,
+            seed: int | None = None, progress: bool | None = None, decimation: int | None = None,
+            reset: bool = True) -> RunResult:
         """Run from t = 0 (``reset=True``) or from now, to ``stop_time``.
 
         ``log``: an HDF5 path; ``None`` keeps the log in memory (``RunResult.signals``); ``False`` logs nothing.
+        The log holds the samples k = 0, d, 2d, ... up to and including the step at ``stop_time``.
         Raises :class:`Interrupted` on Ctrl-C/SIGTERM (the file holds every flushed chunk) and
         :class:`SimulationError` on NaN/Inf, naming the block, the port and the time.
         """
@@ -275,16 +293,16 @@ class Simulation:
         if reset:
             self.reset(seed)
         dec = int(decimation or self.model.log["decimation"])
-        total = int(round(stop / self.dt)) + 1 - self.k   # steps 0..N inclusive: the log ends at stop_time
-        total = max(total, 0)
-        writer = H5Log(log, self.layout, self.seed, stop, dec, self.overrides) if isinstance(log, str) else None
+        k_stop = int(round(stop / self.dt))        # the last logged step; no integration past it
+        total = max(k_stop - self.k, 0)
+        path = os.fspath(log) if isinstance(log, (str, os.PathLike)) else None
+        writer = H5Log(path, self.layout, self.seed, stop, dec, self.overrides) if path else None
         keep = log is None
         chunk = self._chunk_steps()
         ncols = self.module.N_LOG
         k_first = self.k
         if keep:   # the whole log in one array, filled in place chunk by chunk
-            n_rows = _hits(k_first, k_first + total, dec)
-            data = np.empty((n_rows + 1, ncols))
+            data = np.empty((_hits(k_first, k_stop + 1, dec) + 1, ncols))
         else:
             buf = self._log_buffer(chunk // dec + 2, ncols)
         bar = _progress(progress, total, self.dt)
@@ -305,6 +323,14 @@ class Simulation:
                 rows_total += rows
                 if bar is not None:
                     bar.update(n)
+            self.module.outputs_at(self.k, self.dt, self.mem)
+            if log is not False and self.k % dec == 0 and self.k >= k_first:
+                row = self._log_row()
+                if writer is not None:
+                    writer.append(row[None, :])
+                elif keep:
+                    data[rows_total] = row
+                rows_total += 1
         except KeyboardInterrupt:
             if writer is not None:
                 writer.close(False, self.t)
@@ -317,15 +343,20 @@ class Simulation:
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - start
-        self.module.outputs_at(self.k, self.dt, self.mem)
         result = RunResult(steps=total, t_end=self.t, wall_s=wall)
         if writer is not None:
-            writer.close(True, (self.k - 1) * self.dt)
+            writer.close(True, self.t)
             result.path = writer.path
         elif keep:
             data = data[:rows_total]
             result.time, result.signals = data[:, 0], _split(self.layout, data)
         return result
+
+    def _log_row(self, sig: np.ndarray | None = None, k: int | None = None) -> np.ndarray:
+        """The log row of the current outputs: time, then every logged signal's elements."""
+        sig = self.sig if sig is None else sig
+        k = self.k if k is None else k
+        return np.concatenate([[k * self.dt], sig[self._log_cols]])
 
     def _log_buffer(self, rows: int, cols: int) -> np.ndarray:
         buf = getattr(self, "_buf", None)
@@ -335,30 +366,32 @@ class Simulation:
 
     # -- batches ---------------------------------------------------------------------------
     def run_batch(self, param_sets: Sequence[dict[str, Any]], stop_time: float | None = None,
-                  logs: Sequence[str | None] | None = None, seeds: Sequence[int] | None = None) -> list[RunResult]:
+                  logs: Sequence[str | os.PathLike | None] | None = None,
+                  seeds: Sequence[int] | None = None) -> list[RunResult]:
         """Run one member per parameter set in one call (numba ``prange`` over the members), each
-        from t = 0 with its own parameters, seed and log (an HDF5 path, or None for memory)."""
+        from t = 0 with its own parameters (initial conditions included), seed and log (an HDF5
+        path, or None for memory). The simulation's own state is left as it was."""
         B = len(param_sets)
         if B == 0:
             return []
         stop = self.stop_time if stop_time is None else float(stop_time)
         seeds = list(seeds) if seeds is not None else [self.model.seed] * B
-        logs = list(logs) if logs is not None else [None] * B
+        logs = [os.fspath(lg) if lg is not None else None for lg in logs] if logs is not None else [None] * B
         if len(seeds) != B or len(logs) != B:
             raise ValueError("seeds and logs need one entry per parameter set")
         L = self.layout
         m = self.module
         MEM = np.zeros((B, m.N_MEM))
-        saved = self.snapshot()
         for b, ps in enumerate(param_sets):
             try:
-                MEM[b, m.O_P:m.O_P + m.N_P], _ = self._packed_for({**self.overrides, **ps})
+                MEM[b, m.O_P:m.O_P + m.N_P], changed = self._packed_for({**self.overrides, **ps})
             except DiagramError as exc:
                 raise SimulationError(f"batch member {b}: {exc.message}") from None
-            sig, x, z = self._initial_states(seeds[b])
+            sig, x, z = self._initial_states(seeds[b], {node.path: new for node, new in changed})
             MEM[b, m.O_SIG:m.O_SIG + m.N_SIG], MEM[b, m.O_X:m.O_X + m.N_X], MEM[b, m.O_Z:m.O_Z + m.N_Z] = sig, x, z
+            m.outputs_at(0, self.dt, MEM[b])
         dec = int(self.model.log["decimation"])
-        total = int(round(stop / self.dt)) + 1
+        k_stop = int(round(stop / self.dt))
         chunk = self._chunk_steps()
         ncols = m.N_LOG
         LOG = np.zeros((B, chunk // dec + 2, ncols))
@@ -366,31 +399,39 @@ class Simulation:
         writers = [H5Log(lg, L, seeds[b], stop, dec, {**self.overrides, **param_sets[b]}) if lg else None
                    for b, lg in enumerate(logs)]
         pieces: list[list[np.ndarray]] = [[] for _ in range(B)]
+        state = slice(0, m.O_P)          # signals and states (parameters may be +-inf limits)
         start = _time.perf_counter()
         done = 0
         try:
-            while done < total:
-                n = min(chunk, total - done)
-                self.module.chunk_batch(done, n, self.dt, MEM, LOG, True, dec, ROWS)
+            while done < k_stop:
+                n = min(chunk, k_stop - done)
+                m.chunk_batch(done, n, self.dt, MEM, LOG, True, dec, ROWS)
                 done += n
                 for b in range(B):
                     if writers[b] is not None:
                         writers[b].append(LOG[b, :ROWS[b]])
                     else:
                         pieces[b].append(LOG[b, :ROWS[b]].copy())
-                bad = [b for b in range(B) if not np.isfinite(MEM[b, :m.O_UB]).all()]
+                bad = [b for b in range(B) if not np.isfinite(MEM[b, state]).all()]
                 if bad:
                     raise SimulationError(f"batch member {bad[0]} became non-finite before t = {done * self.dt:.6g} "
                                           "s; run it alone to name the block")
+            for b in range(B):
+                m.outputs_at(k_stop, self.dt, MEM[b])
+                if k_stop % dec == 0:
+                    row = self._log_row(MEM[b, m.O_SIG:m.O_SIG + m.N_SIG], k_stop)[None, :]
+                    if writers[b] is not None:
+                        writers[b].append(row)
+                    else:
+                        pieces[b].append(row)
         finally:
             for b, w in enumerate(writers):
                 if w is not None:
-                    w.close(done >= total, (done - 1) * self.dt)
+                    w.close(done >= k_stop, done * self.dt)
         wall = _time.perf_counter() - start
-        self.restore(saved)
         results = []
         for b in range(B):
-            r = RunResult(steps=total, t_end=total * self.dt, wall_s=wall, path=logs[b])
+            r = RunResult(steps=k_stop, t_end=k_stop * self.dt, wall_s=wall, path=logs[b])
             if writers[b] is None:
                 data = np.concatenate(pieces[b])
                 r.time, r.signals = data[:, 0].copy(), _split(L, data)

@@ -27,48 +27,85 @@ def _loc(file: str, node: yaml.Node) -> Location:
     return Location(file, node.start_mark.line + 1, node.start_mark.column + 1)
 
 
-def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node) -> Any:
+def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node, memo: dict | None = None) -> Any:
+    # ``memo`` maps a node already converted to its value, so that an alias (``*name``) reuses its
+    # anchor's value instead of converting it again (aliases of aliases would grow exponentially),
+    # and a node met again while still being converted is a recursive alias.
+    memo = {} if memo is None else memo
+    key = id(node)
+    if key in memo:
+        if memo[key] is _IN_PROGRESS:
+            raise DiagramError("recursive YAML alias: an anchor ('&name') is used ('*name') inside itself",
+                               _loc(file, node))
+        return memo[key]
+    memo[key] = _IN_PROGRESS
     if isinstance(node, yaml.MappingNode):
         loader.flatten_mapping(node)
         out = MarkedDict()
         out.loc, out.key_locs, out.value_locs = _loc(file, node), {}, {}
         for key_node, value_node in node.value:
-            key = _convert(file, loader, key_node)
+            key = _convert(file, loader, key_node, memo)
             try:
                 hash(key)
             except TypeError:
                 raise DiagramError("a mapping key must be a plain value", _loc(file, key_node)) from None
             if key in out:
                 raise DiagramError(f"duplicate key '{key}'", _loc(file, key_node))
-            out[key] = _convert(file, loader, value_node)
+            out[key] = _convert(file, loader, value_node, memo)
             out.key_locs[key] = _loc(file, key_node)
             out.value_locs[key] = _loc(file, value_node)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        out = MarkedList(_convert(file, loader, n) for n in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        out = MarkedList(_convert(file, loader, n, memo) for n in node.value)
         out.loc = _loc(file, node)
         out.item_locs = [_loc(file, n) for n in node.value]
-        return out
-    return loader.construct_object(node, deep=True)
+    else:
+        try:
+            out = loader.construct_object(node, deep=True)
+        except yaml.YAMLError:
+            raise
+        except (ValueError, TypeError, OverflowError) as exc:   # e.g. a date such as 2001-13-45
+            kind = str(node.tag).rsplit(":", 1)[-1]
+            raise DiagramError(f"cannot read {str(node.value)[:40]!r} as a YAML {kind} ({exc}); put it in quotes "
+                               "to make it text", _loc(file, node)) from None
+    memo[id(node)] = out
+    return out
+
+
+_IN_PROGRESS = object()
 
 
 def load_yaml_text(text: str, file: str) -> Any:
     """Parse YAML text with the safe loader, returning Marked containers; syntax errors become DiagramError."""
-    loader = yaml.SafeLoader(text)
+    loader = None
     try:
+        loader = yaml.SafeLoader(text)
         node = loader.get_single_node()
         if node is None:
             raise DiagramError("the file is empty", Location(file, 1, 1))
         return _convert(file, loader, node)
+    except yaml.reader.ReaderError as exc:   # a character YAML does not allow (NUL, control characters)
+        pos = max(0, min(int(exc.position), len(text)))
+        line = text.count("\n", 0, pos) + 1
+        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        char = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or "?")
+        raise DiagramError(f"YAML syntax error: character #x{char:04x} is not allowed in a YAML file "
+                           f"({exc.reason})", Location(file, line, col)) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         loc = Location(file, mark.line + 1, mark.column + 1) if mark else Location(file)
         problem = exc.problem or exc.context or "invalid YAML"
+        cmark = exc.context_mark
+        if exc.problem and exc.context and cmark is not None and mark is not None and \
+                (cmark.line, cmark.column) != (mark.line, mark.column):
+            problem += f" ({exc.context} that starts at line {cmark.line + 1}, column {cmark.column + 1})"
         raise DiagramError(f"YAML syntax error: {problem}", loc) from None
     except yaml.YAMLError as exc:
         raise DiagramError(f"YAML error: {exc}", Location(file)) from None
+    except RecursionError:
+        raise DiagramError("YAML error: the file is nested too deeply", Location(file, 1, 1)) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_yaml_file(path: str) -> tuple[Any, str]:

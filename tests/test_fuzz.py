@@ -1,0 +1,283 @@
+"""Property test: a mutated diagram either runs (briefly) or is refused with a clean DiagramError.
+
+Start from a few small valid diagrams, apply random mutations to their data (delete a block,
+delete / duplicate / redirect a connection, rename a port, change a type name, put a random
+value in a parameter, change dt / stop_time / sample_time, drop a required key) and to their
+YAML text (insert random text), then load, compile and run. Every outcome must be a short
+successful run, a :class:`DiagramError`, or a :class:`SimulationError` (a NaN/Inf at run
+time) -- never any other exception.
+
+Compiling a new structure costs about a second, so most mutations break the diagram and the
+valid ones mostly change runtime parameters, which reuse an already compiled schedule.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, event, example, given, settings
+from hypothesis import strategies as st
+
+import blocksim
+from blocksim.errors import DiagramError, SimulationError
+
+CHILD = """\
+blocksim: 1
+ports: {inputs: [u], outputs: [y]}
+parameters:
+  k: 2.0
+blocks:
+  g: {type: math.Gain, params: {k: k}}
+connections:
+  - in.u -> g.u
+  - g.y -> out.y
+"""
+
+BASES = [
+    {   # discrete feedback loop through a unit delay
+        "blocksim": 1, "name": "disc",
+        "solver": {"method": "ode4", "dt": 0.001, "stop_time": 0.01},
+        "parameters": {"k": 0.5, "c": 1.0},
+        "blocks": {
+            "c": {"type": "sources.Constant", "params": {"value": "c"}},
+            "s": {"type": "math.Sum", "params": {"signs": "+-"}},
+            "g": {"type": "math.Gain", "params": {"k": "k"}, "sample_time": 0.002},
+            "d": {"type": "discrete.UnitDelay", "params": {"x0": 0.0}, "sample_time": 0.002},
+        },
+        "connections": ["c.y -> s.u1", "s.y -> g.u", "g.y -> d.u", "d.y -> s.u2"],
+        "log": {"signals": ["g.y", "d.y"], "decimation": 1},
+    },
+    {   # continuous: sine into an integrator, saturated
+        "blocksim": 1, "name": "cont",
+        "solver": {"method": "ode2", "dt": 0.001, "stop_time": 0.01},
+        "parameters": {"f": 2.0},
+        "blocks": {
+            "src": {"type": "sources.Sine", "params": {"amplitude": 1.0, "frequency_hz": "f"}},
+            "int": {"type": "continuous.Integrator", "params": {"initial": 0.0}},
+            "sat": {"type": "math.Saturation", "params": {"lower": -0.1, "upper": 0.1}},
+        },
+        "connections": ["src.y -> int.u", "int.y -> sat.u"],
+    },
+    {   # a subsystem fed by a step, its output fanned out
+        "blocksim": 1, "name": "sub",
+        "solver": {"dt": 0.001, "stop_time": 0.01},
+        "blocks": {
+            "st": {"type": "sources.Step", "params": {"step_time": 0.005, "final": 2.0}},
+            "sub": {"type": "subsystem", "file": "child.yaml", "params": {"k": 3.0}},
+            "m": {"type": "routing.Mux", "params": {"n_inputs": 2}},
+        },
+        "connections": ["st.y -> sub.u", "sub.y -> [m.u1, m.u2]"],
+    },
+]
+
+TYPE_NAMES = ["math.Gain", "Gain", "Gian", "math.Sum", "sources.Constant", "discrete.UnitDelay",
+              "continuous.Integrator", "routing.Mux", "subsystem", "nope.Nope", ":X", "a:b", "os:path",
+              "blocksim.block:Block", "", "math.", "logic.Switch", "discrete.PID"]
+PORT_NAMES = ["u", "y", "u1", "u2", "u3", "x", "", "in", "out", "y.y", "1", "u_"]
+TEXT_SNIPPETS = ["\n", ":", " - ", "[", "]", "{", "}", ": [1, 2", "\t", "&a", "*a", "!!python/object:os.system",
+                 "2001-13-45", "'", '"', "#", "blocksim: 2\n", "\n  x: {type: Gain}\n", "<<: *b", "\x00", "%",
+                 "? ", "!!binary abc", "\n- ", "   ", "1e999", "-.inf", ".nan", "0x1F", "~"]
+
+numbers = st.one_of(
+    st.integers(-5, 5),
+    st.integers(-(10 ** 30), 10 ** 30),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e-300, 1e300, 10 ** 400, -0.0, 0.5, 2.5]),
+)
+expressions = st.sampled_from([
+    "", "x", "k", "2*k", "1/0", "k/0", "__import__('os')", "k.__class__", "[1, 2]", "[[1, 2], [3]]",
+    "sqrt(-1)", "10**10**10", "2**4000", "'ab' * 10**10", "min()", "(" * 200 + "1" + ")" * 200,
+    "lambda: 0", "k[0]", "open('x')", "1 +", "inf", "-inf", "pi", "e**1000", "round(inf)", "floor(nan)",
+    "\x00", "a if b else c", "max([1, 2])", "{}", "1e999", "int('3')", "[k, 2*k]", "-k", "k**0.5",
+])
+values = st.one_of(
+    numbers, expressions,
+    st.lists(st.one_of(st.integers(-3, 3), st.floats(-1e3, 1e3), st.text(max_size=3)), max_size=4),
+    st.lists(st.lists(st.integers(-2, 2), max_size=3), max_size=3),
+    st.none(), st.booleans(), st.text(max_size=6),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+def _block_names(d):
+    return list(d["blocks"]) if isinstance(d.get("blocks"), dict) else []
+
+
+@st.composite
+def mutation(draw, d):
+    """Apply one random mutation to the diagram data ``d`` in place."""
+    op = draw(st.sampled_from([
+        "del_block", "del_conn", "dup_conn", "redirect", "rename_port", "type", "param", "param", "param",
+        "solver", "sample_time", "drop_key", "add_param", "parameters",
+    ]))
+    names = _block_names(d)
+    conns = d.get("connections") if isinstance(d.get("connections"), list) else []
+    if op == "del_block" and names:
+        del d["blocks"][draw(st.sampled_from(names))]
+    elif op in ("del_conn", "dup_conn", "redirect", "rename_port") and conns:
+        i = draw(st.integers(0, len(conns) - 1))
+        if op == "del_conn":
+            del conns[i]
+        elif op == "dup_conn":
+            conns.append(conns[i])
+        elif op == "redirect":
+            src, _, dst = str(conns[i]).partition("->")
+            if draw(st.booleans()):
+                src = draw(st.sampled_from(names + ["ghost", "in", "out"])) + "." + draw(st.sampled_from(PORT_NAMES))
+            else:
+                dst = draw(st.sampled_from(names + ["ghost", "in", "out"])) + "." + draw(st.sampled_from(PORT_NAMES))
+            conns[i] = f"{src.strip()} -> {dst.strip()}"
+        else:
+            port = draw(st.sampled_from(PORT_NAMES))
+            text = str(conns[i])
+            conns[i] = text[: text.rfind(".") + 1] + port if "." in text else text
+    elif op == "type" and names:
+        d["blocks"][draw(st.sampled_from(names))]["type"] = draw(st.sampled_from(TYPE_NAMES))
+    elif op == "param" and names:
+        spec = d["blocks"][draw(st.sampled_from(names))]
+        params = spec.setdefault("params", {})
+        if isinstance(params, dict):
+            keys = list(params) or ["k"]
+            params[draw(st.sampled_from(keys))] = draw(values)
+    elif op == "add_param" and names:
+        spec = d["blocks"][draw(st.sampled_from(names))]
+        params = spec.setdefault("params", {})
+        if isinstance(params, dict):
+            params[draw(st.sampled_from(["bogus", "k", "value", "n_inputs", "width", "x0", "initial"]))] = \
+                draw(values)
+    elif op == "parameters":
+        target = draw(st.sampled_from(["parameters", "solver", "blocks", "connections", "log", "seed", "name"]))
+        d[target] = draw(values)
+    elif op == "solver":
+        solver = d.setdefault("solver", {})
+        if isinstance(solver, dict):
+            key = draw(st.sampled_from(["dt", "stop_time", "method", "dt"]))
+            solver[key] = draw(st.one_of(values, st.sampled_from(["ode1", "ode3", "euler", 0.0005, 0.01])))
+    elif op == "sample_time" and names:
+        spec = d["blocks"][draw(st.sampled_from(names))]
+        spec["sample_time"] = draw(st.one_of(
+            values, st.sampled_from([0.001, 0.003, 0.0015, -1, 0, "inherit", "continuous", "constant",
+                                     [0.002, 0.001], [0.002, 0.002], [0.002], [0.002, 0.001, 0],
+                                     [float("nan"), 0], [0.002, float("inf")], 1e300])))
+    elif op == "drop_key":
+        where = draw(st.sampled_from(["top", "block", "solver"]))
+        if where == "top":
+            d.pop(draw(st.sampled_from(["blocksim", "blocks", "solver", "connections"])), None)
+        elif where == "block" and names:
+            spec = d["blocks"][draw(st.sampled_from(names))]
+            if isinstance(spec, dict):
+                spec.pop(draw(st.sampled_from(["type", "params", "file"])), None)
+        elif isinstance(d.get("solver"), dict):
+            d["solver"].pop("dt", None)
+
+
+@st.composite
+def mutated_diagram(draw):
+    base = draw(st.sampled_from(range(len(BASES))))
+    d = copy.deepcopy(BASES[base])
+    for _ in range(draw(st.integers(1, 3))):
+        draw(mutation(d))
+    try:
+        text = yaml.safe_dump(d, sort_keys=False, allow_unicode=True)
+    except yaml.YAMLError:   # a value safe_dump cannot write (never expected)
+        text = yaml.dump(d)
+    for _ in range(draw(st.integers(0, 2)) if draw(st.integers(0, 3)) == 0 else 0):
+        pos = draw(st.integers(0, len(text)))
+        snippet = draw(st.one_of(st.sampled_from(TEXT_SNIPPETS), st.text(max_size=5)))
+        text = text[:pos] + snippet + text[pos:]
+    return text
+
+
+def check_outcome(text: str, folder) -> str:
+    """Load, compile and run a diagram text; return 'ran', 'diagram error' or 'simulation error'."""
+    try:
+        model = blocksim.load_string(text, name="fuzz.yaml", base_dir=str(folder))
+        sim = model.compile()
+        # a short run: at most 10 ms of simulated time and 200 base steps
+        stop = min(sim.stop_time, 0.01, 200 * sim.dt)
+        result = sim.run(stop_time=stop, log=None, progress=False)
+        assert result.steps >= 1
+        return "ran"
+    except DiagramError as exc:
+        message = exc.format()
+        assert "error: " in message and "Traceback" not in message
+        assert exc.message.strip()
+        return "diagram error"
+    except SimulationError as exc:
+        assert str(exc).strip()
+        return "simulation error"
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    path = tmp_path_factory.mktemp("fuzz")
+    (path / "child.yaml").write_text(CHILD)
+    return path
+
+
+def _text(d) -> str:
+    return yaml.safe_dump(d, sort_keys=False)
+
+
+def _with(base: int, **changes) -> str:
+    d = copy.deepcopy(BASES[base])
+    for dotted, value in changes.items():
+        target = d
+        *parents, last = dotted.split("__")
+        for p in parents:
+            target = target[p]
+        target[last] = value
+    return _text(d)
+
+
+def test_bases_are_valid(folder):
+    for base in BASES:
+        assert check_outcome(_text(base), folder) == "ran"
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                   HealthCheck.function_scoped_fixture])
+@given(text=mutated_diagram())
+# Crashes hypothesis found (each now a clean DiagramError), kept as explicit examples:
+@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant, params: {value: 2001-13-45}}\n")
+@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks: &a\n  c: *a\n")
+@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant}\n\x00")
+@example(text=_with(0, blocks__g__sample_time=[0.002, 0.001, 0]))
+@example(text=_with(0, blocks__g__sample_time=[float("nan"), 0]))
+@example(text=_with(0, blocks__g__sample_time=[0.002, float("inf")]))
+@example(text=_with(0, blocks__g__sample_time=1e300))
+@example(text=_with(0, solver__dt=float("inf")))
+@example(text=_with(0, solver__stop_time=float("inf")))
+@example(text=_with(0, blocks__c__params__value="10**10**10"))
+@example(text=_with(0, blocks__c__params__value="'ab' * 10**10"))
+@example(text=_with(0, blocks__c__params__value="(" * 200 + "1" + ")" * 200))
+@example(text=_with(0, blocks__c__params__value="\x00"))
+@example(text=_with(0, blocks__c__params__value=10 ** 400))
+@example(text=_with(0, blocks__c__type=":X"))
+@example(text=_with(2, blocks__m__params__n_inputs=float("inf")))
+@example(text=_with(2, blocks__m__params__n_inputs=10 ** 30))
+def test_mutated_diagrams_fail_cleanly(text, folder):
+    outcome = check_outcome(text, folder)
+    event(outcome)
+    assert outcome in ("ran", "diagram error", "simulation error")
+
+
+def test_examples_are_errors(folder):
+    """The kept crash examples are all refused with a DiagramError (not silently accepted)."""
+    bad = [
+        "blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant, params: {value: 2001-13-45}}\n",
+        "blocksim: 1\nsolver: {dt: 0.01}\nblocks: &a\n  c: *a\n",
+        _with(0, blocks__g__sample_time=[0.002, 0.001, 0]),
+        _with(0, blocks__g__sample_time=[float("nan"), 0]),
+        _with(0, solver__dt=float("inf")),
+        _with(0, solver__stop_time=float("inf")),
+        _with(0, blocks__c__params__value="10**10**10"),
+        _with(0, blocks__c__params__value=10 ** 400),
+        _with(0, blocks__c__type=":X"),
+        _with(2, blocks__m__params__n_inputs=float("inf")),
+    ]
+    for text in bad:
+        assert check_outcome(text, folder) == "diagram error", text
+    assert math.isfinite(BASES[0]["solver"]["dt"])

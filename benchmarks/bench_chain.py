@@ -28,8 +28,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import tempfile
+import time
 
 import numpy as np
 import numba
@@ -321,7 +323,9 @@ def main() -> int:
     os.makedirs(os.path.dirname(DIAGRAM), exist_ok=True)
     with open(DIAGRAM, "w", encoding="utf-8") as fh:
         fh.write(chain_yaml(blocks, stop))
+    t0 = time.perf_counter()
     sim = blocksim.load(DIAGRAM).compile()
+    t_compile = time.perf_counter() - t0
     m = sim.module
     L = sim.layout
     rates = {}
@@ -330,6 +334,8 @@ def main() -> int:
     print(f"diagram: {os.path.relpath(DIAGRAM)} (regenerated): {len(L.nodes)} blocks, {L.n_x} continuous states, "
           f"{L.n_z} discrete states, solver {L.method}, dt = {L.dt:g} s; rates: "
           + ", ".join(f"{k}: {v}" for k, v in sorted(rates.items())))
+    print(f"blocksim load + compile: {t_compile:.2f} s (schedule {sim.digest}; minutes when the caches are cold, "
+          "see bench_compile.py)")
     flat, flat_src = compile_straight_line(blocks)
 
     # -- equality check ------------------------------------------------------------------------
@@ -376,6 +382,7 @@ def main() -> int:
     for c in cs[:4]:
         print(ratio_line(c, fl, goal=0.5, label=f"{c.name} / straight-line"))
     print(ratio_line(hand, fl, label="hand-fused / straight-line"))
+    shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 

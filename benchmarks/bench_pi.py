@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import io
 import os
+import shutil
 import sys
 import tempfile
 
@@ -181,6 +182,7 @@ def main() -> int:
     print()
     print("notes: steps/s counts base steps (rows logged); blocksim run includes its per-chunk snapshot, "
           "NaN check and (HDF5) the gzip write; fused and raw chunk write into a preallocated buffer.")
+    shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 

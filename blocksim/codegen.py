@@ -6,11 +6,13 @@ change in a called function in another file) never runs stale code.
 """
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib
 import importlib.util
 import inspect
 import os
+import re
 import sys
 from types import ModuleType
 
@@ -18,21 +20,39 @@ import numba
 
 from . import __version__
 from .compiler import Layout, Node
+from .inliner import NotInlinable, instantiate, parse_kernel
 
-_INLINE = os.environ.get("BLOCKSIM_INLINE", "always")
+SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "400"))  # lines, above: segments
+SEGMENT_LINES = int(os.environ.get("BLOCKSIM_SEGMENT_LINES", "150"))          # lines per segment
+
+# How kernels enter the schedule: 'source' pastes their bodies (fast to compile and to run),
+# 'numba' calls them with numba's IR inlining, 'never' calls them (slow; for debugging).
+INLINE_MODES = ("source", "numba", "never")
 _KERNELS: dict[tuple[str, str, str], object] = {}
+
+
+def inline_mode() -> str:
+    mode = os.environ.get("BLOCKSIM_INLINE", "source")
+    if mode not in INLINE_MODES:
+        raise ValueError(f"BLOCKSIM_INLINE must be one of {', '.join(INLINE_MODES)}, got {mode!r}")
+    return mode
+
+
+def _kernel_function(module: str, qualname: str, which: str):
+    obj: object = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    fn = inspect.getattr_static(obj, which)
+    return fn.__func__ if isinstance(fn, staticmethod) else fn
 
 
 def kernel(module: str, qualname: str, which: str):
     """The numba-compiled kernel ``which`` of block class ``module.qualname`` (memoised)."""
     key = (module, qualname, which)
     if key not in _KERNELS:
-        obj: object = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-        fn = inspect.getattr_static(obj, which)
-        fn = fn.__func__ if isinstance(fn, staticmethod) else fn
-        _KERNELS[key] = numba.njit(cache=True, nogil=True, inline=_INLINE, error_model="numpy")(fn)
+        inline = "never" if inline_mode() == "never" else "always"
+        _KERNELS[key] = numba.njit(cache=True, nogil=True, inline=inline, error_model="numpy")(
+            _kernel_function(module, qualname, which))
     return _KERNELS[key]
 
 
@@ -70,7 +90,26 @@ class _Gen:
         self.off["p"] = self.off["z"] + L.n_z
         self.off["ub"] = self.off["p"] + L.n_p
         self.off["work"] = self.off["ub"] + max(L.n_ub, 1)
-        self.n_mem = self.off["work"] + 5 * self.n_work
+        self.n_mem = self.off["work"] + 3 * self.n_work
+        self.mode = inline_mode()
+        self.sources: dict[tuple[str, str, str], object] = {}
+        self.imports: dict[tuple[str, str], str] = {}
+        self.sites = 0
+        self.segments: list[list[str]] = []
+        self.segmented = self._weight() > SEGMENT_THRESHOLD
+
+    def _weight(self) -> int:
+        """Roughly how many lines the step loop would have with every kernel pasted inline."""
+        total = 0
+        for n in self.layout.nodes:
+            for which in ("output", "update", "derivative"):
+                if getattr(n.cls, which) is None:
+                    continue
+                src = self.kernel_source(n, which) if self.mode == "source" else None
+                lines = len(ast.unparse(ast.Module(body=src.body, type_ignores=[])).splitlines()) if src else 1
+                copies = 2 if (which == "output" and n.rate.kind == "continuous" and self.layout.n_x) else 1
+                total += lines * copies + len(n.u_sources)
+        return total
 
     def at(self, region: str, i: int) -> str:
         return f"mem[{self.off[region] + i}]"
@@ -111,7 +150,32 @@ class _Gen:
         args = [self.sl("x", *node.x_slice), self.sl("z", *node.z_slice), u, self.sl("p", *node.p_slice)]
         if last:
             args.append(last)
-        out.append(f"{ind}{self.kname(node, which)}(t, {', '.join(args)})  # {node.path}")
+        src = self.kernel_source(node, which) if self.mode == "source" else None
+        if src is None:
+            out.append(f"{ind}{self.kname(node, which)}(t, {', '.join(args)})  # {node.path}")
+            return out
+        self.sites += 1
+        argmap = dict(zip(src.args, ["t", *args]))
+        out.append(f"{ind}# {node.path}: {node.cls.type_name}.{which}")
+        out += instantiate(src, f"_b{self.sites}_", argmap, self.global_aliases(src), ind)
+        return out
+
+    def kernel_source(self, node: Node, which: str):
+        key = (node.cls.__module__, node.cls.__qualname__, which)
+        if key not in self.sources:
+            try:
+                self.sources[key] = parse_kernel(_kernel_function(*key))
+            except NotInlinable:
+                self.sources[key] = None      # called instead; numba inlines its IR
+        return self.sources[key]
+
+    def global_aliases(self, src) -> dict[str, str]:
+        out = {}
+        for name in sorted(src.globals):
+            key = (src.module, name)
+            if key not in self.imports:
+                self.imports[key] = f"_G{len(self.imports)}_{name}"
+            out[name] = self.imports[key]
         return out
 
     def guard(self, node: Node) -> str | None:
@@ -131,62 +195,102 @@ class _Gen:
         return [n for n in self.layout.nodes if n.cls.output is not None and not n.external and n.block.out_widths]
 
     def major(self, ind: str) -> list[str]:
-        out: list[str] = []
-        for n in self.with_output():
-            out += self.guarded(n, "output", ind, self.sl("sig", *n.y_slice))
-        return out
+        return self.place([self.guarded(n, "output", "", self.sl("sig", *n.y_slice)) for n in self.with_output()],
+                          ind)
 
     def minor(self, ind: str) -> list[str]:
-        out: list[str] = []
-        for n in self.with_output():
-            if n.rate.kind == "continuous":
-                out += self.call(n, "output", ind, self.sl("sig", *n.y_slice))
-        return out
+        return self.place([self.call(n, "output", "", self.sl("sig", *n.y_slice))
+                           for n in self.with_output() if n.rate.kind == "continuous"], ind)
 
     def updates(self, ind: str) -> list[str]:
-        out: list[str] = []
-        for n in self.layout.nodes:
-            if n.cls.update is not None and n.block.n_z and n.rate.kind != "continuous":
-                out += self.guarded(n, "update", ind, None)
-        return out
+        return self.place([self.guarded(n, "update", "", None) for n in self.layout.nodes
+                           if n.cls.update is not None and n.block.n_z and n.rate.kind != "continuous"], ind)
 
-    def derivatives(self, ind: str, stage: int) -> list[str]:
-        out: list[str] = []
-        w = stage * self.n_work
+    def derivatives(self, ind: str) -> list[str]:
+        """Every continuous block's dx/dt into the DX row of the work area."""
+        w = self.n_work
+        items = []
         for n in self.layout.nodes:
             if n.cls.derivative is not None and n.block.n_x:
                 a, b = n.x_slice
-                out += self.call(n, "derivative", ind, self.sl("work", w + a, w + b))
+                items.append(self.call(n, "derivative", "", self.sl("work", w + a, w + b)))
+        return self.place(items, ind)
+
+    # -- segments --------------------------------------------------------------------------------
+    def place(self, items: list[list[str]], ind: str) -> list[str]:
+        """The calls of one phase, inline at ``ind``, or (for a large diagram) split into segment
+        functions of bounded size: numba's compile time grows faster than linearly with the
+        size of one function, and a hundred inlined blocks in one loop would take minutes."""
+        if not self.segmented:
+            return [ind + line for item in items for line in item]
+        out: list[str] = []
+        group: list[list[str]] = []
+        size = 0
+        for item in items:
+            if group and size + len(item) > SEGMENT_LINES:
+                out.append(ind + self.segment(group))
+                group, size = [], 0
+            group.append(item)
+            size += len(item)
+        if group:
+            out.append(ind + self.segment(group))
         return out
 
+    def segment(self, group: list[list[str]]) -> str:
+        name = f"segment{len(self.segments)}"
+        lines = [line for item in group for line in item]
+        text = "\n".join(lines)
+        views = {v: e for e, v in self.views.items()}
+        used_v = sorted({int(i) for i in re.findall(r"\bv(\d+)\b", text)})
+        used_h = sorted({int(i) for i in re.findall(r"\bh(\d+)\b", text)})
+        head = [f"    h{i} = (k - {self.rates[i][1]}) % {self.rates[i][0]} == 0" for i in used_h]
+        for i in used_v:
+            a, b = map(int, re.match(r"mem\[(\d+):(\d+)\]", views[f"v{i}"]).groups())
+            head.append(f"    v{i} = _view(base, {a}, {b - a})")
+        self.segments.append(["@njit(cache=True, nogil=True, error_model='numpy')",
+                              f"def {name}(t, k, base):", "    mem = _view(base, 0, N_MEM)", *head,
+                              *["    " + line for line in lines], "    return"])
+        return f"{name}(t, k, base)"
+
     def solver(self, ind: str) -> list[str]:
+        """One step of the fixed-step solver. The stages run in a loop so that the continuous
+        blocks' outputs and derivatives appear once in the source whatever the method."""
         nx_ = self.layout.n_x
         if nx_ == 0:
             return []
         ox, ow, nw = self.off["x"], self.off["work"], self.n_work
-        X = f"mem[{ox} + j]"
-        K = [f"mem[{ow + s * nw} + j]" for s in range(5)]   # K[0] holds x at the step's start
+        X, X0, DX, ACC = (f"mem[{ox} + j]", f"mem[{ow} + j]", f"mem[{ow + nw} + j]", f"mem[{ow + 2 * nw} + j]")
         loop = f"{ind}for j in range({nx_}):"
-        if self.layout.method == "ode1":
-            return [*self.derivatives(ind, 1), loop, f"{ind}    {X} += dt * {K[1]}"]
-        if self.layout.method == "ode2":
-            return [*self.derivatives(ind, 1),
-                    loop, f"{ind}    {K[0]} = {X}", f"{ind}    {X} = {K[0]} + dt * {K[1]}",
-                    f"{ind}t = t1", *self.minor(ind), *self.derivatives(ind, 2),
-                    loop, f"{ind}    {X} = {K[0]} + 0.5 * dt * ({K[1]} + {K[2]})"]
-        return [*self.derivatives(ind, 1),
-                loop, f"{ind}    {K[0]} = {X}", f"{ind}    {X} = {K[0]} + h * {K[1]}",
-                f"{ind}t = t0 + h", *self.minor(ind), *self.derivatives(ind, 2),
-                loop, f"{ind}    {X} = {K[0]} + h * {K[2]}",
-                *self.minor(ind), *self.derivatives(ind, 3),
-                loop, f"{ind}    {X} = {K[0]} + dt * {K[3]}",
-                f"{ind}t = t1", *self.minor(ind), *self.derivatives(ind, 4),
-                loop, f"{ind}    {X} = {K[0]} + dt / 6.0 * ({K[1]} + 2.0 * {K[2]} + 2.0 * {K[3]} + {K[4]})"]
+        i2 = ind + "    "
+        method = self.layout.method
+        if method == "ode1":
+            return [*self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}"]
+        # ode2 (Heun): k1 at t, k2 at t + dt from x0 + dt k1, weights 1/2 1/2
+        # ode4 (classical RK4): k1..k4 at t, t + dt/2, t + dt/2, t + dt, weights 1 2 2 1 / 6
+        stages, scale = (2, "0.5 * dt") if method == "ode2" else (4, "dt / 6.0")
+        a = "dt" if method == "ode2" else "(h if s < 3 else dt)"
+        w = "1.0" if method == "ode2" else "(1.0 if s == 0 or s == 3 else 2.0)"
+        return [loop, f"{ind}    {X0} = {X}", f"{ind}    {ACC} = 0.0",
+                f"{ind}for s in range({stages}):",
+                f"{i2}if s > 0:",
+                f"{i2}    a = {a}",
+                f"{i2}    for j in range({nx_}):",
+                f"{i2}        {X} = {X0} + a * {DX}",
+                f"{i2}    t = t0 + a",
+                *self.minor(i2 + "    "),
+                *self.derivatives(i2),
+                f"{i2}ws = {w}",
+                f"{i2}for j in range({nx_}):",
+                f"{i2}    {ACC} += ws * {DX}",
+                loop, f"{ind}    {X} = {X0} + {scale} * {ACC}"]
 
-    def prologue(self) -> list[str]:
+    def prologue(self, body: list[str]) -> list[str]:
+        text = "\n".join(body)
+        used = {int(i) for i in re.findall(r"\bv(\d+)\b", text)}
         return [f"    if mem.shape[0] != N_MEM:",
                 "        raise ValueError('the state array does not match the compiled layout')",
-                *[f"    {name} = {expr}" for expr, name in self.views.items()]]
+                *(["    base = mem.ctypes.data"] if self.segmented else []),
+                *[f"    {name} = {expr}" for expr, name in self.views.items() if int(name[1:]) in used]]
 
     def source(self) -> str:
         L = self.layout
@@ -198,13 +302,15 @@ class _Gen:
             "    lc = k0 % dec",
             "    h = 0.5 * dt",
             *[f"    c{i} = ({'k0' if o == 0 else f'k0 - {o}'}) % {n}" for i, (n, o) in enumerate(rates)],
-            "    for i in range(n):",
+            "    # n steps, then the outputs at the final time (so signals always match the state)",
+            "    for i in range(n + 1):",
             "        k = k0 + i",
             "        t0 = k * dt",
-            "        t1 = (k + 1) * dt",
             "        t = t0",
             *[f"        h{i} = c{i} == 0" for i in range(len(rates))],
             *self.major(ind),
+            "        if i == n:",
+            "            break",
             "        if log_on:",
             "            if lc == 0:",
             "                log[row, 0] = t",
@@ -220,12 +326,8 @@ class _Gen:
             "    return row",
         ]
         chunk = ["@njit(cache=True, nogil=True, error_model='numpy')",
-                 "def chunk(k0, n, dt, mem, log, log_on, dec):", *self.prologue(), *body]
-        at_body = ["    t = k * dt",
-                   *[f"    h{i} = (k - {o}) % {n} == 0" for i, (n, o) in enumerate(rates)],
-                   *self.major("    "), "    return"]
-        at = ["@njit(cache=True, nogil=True, error_model='numpy')",
-              "def outputs_at(k, dt, mem):", *self.prologue(), *at_body]
+                 "def chunk(k0, n, dt, mem, log, log_on, dec):",
+                 *self.prologue(body), *body]
         batch = [
             "@njit(cache=True, parallel=True, error_model='numpy')",
             "def chunk_batch(k0, n, dt, mem, log, log_on, dec, rows):",
@@ -235,10 +337,12 @@ class _Gen:
         ]
         o = self.off
         head = [
-            f"# Generated by blocksim {__version__} for diagram '{L.model.name}' ({L.model.file}).",
+            f"# Generated by blocksim {__version__} for diagram '{L.model.name}'.",
             "# Do not edit: regenerated whenever the diagram or a block kernel changes.",
             "from numba import njit, prange",
             "from blocksim.codegen import kernel as _kernel",
+            "from blocksim.nbutil import view as _view",
+            *[f"from {m} import {name} as {alias}" for (m, name), alias in self.imports.items()],
             "",
             f"N_SIG, N_X, N_Z, N_P, N_UB, N_LOG = {L.n_sig}, {L.n_x}, {L.n_z}, {L.n_p}, {max(L.n_ub, 1)}, "
             f"{len(cols) + 1}",
@@ -247,7 +351,8 @@ class _Gen:
             "",
         ]
         kern = [f"{name} = _kernel({m!r}, {q!r}, {w!r})" for name, (m, q, w) in sorted(self.kernels.items())]
-        return "\n".join(head + kern + ["", ""] + chunk + ["", ""] + at + ["", ""] + batch) + "\n"
+        segs = [line for seg in self.segments for line in seg + ["", ""]]
+        return "\n".join(head + kern + ["", ""] + segs + chunk + ["", ""] + batch) + "\n"
 
 
 def _kernel_files_digest(kernels: dict[str, tuple[str, str, str]]) -> str:
@@ -269,7 +374,8 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
     h = hashlib.sha256()
     h.update(source.encode())
     h.update(_kernel_files_digest(gen.kernels).encode())
-    h.update(f"numba {numba.__version__} python {sys.version}".encode())
+    h.update(f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
+             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES}".encode())
     digest = h.hexdigest()[:20]
     root = cache_root(cache_dir)
     mod_name = f"blocksim_schedule_{digest}"

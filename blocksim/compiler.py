@@ -163,8 +163,8 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
     for c in model.connections:
         # A virtual endpoint (a subsystem's port) is a destination seen from outside and a source
         # seen from inside; which side applies follows from where it appears in the connection.
-        src = port_of(c.src, "in" if c.src.inner else "out", c.loc)
-        dst = port_of(c.dst, "out" if c.dst.inner else "in", c.loc)
+        src = port_of(c.src, "in" if c.src.inner else "out", c.src_loc or c.loc)
+        dst = port_of(c.dst, "out" if c.dst.inner else "in", c.dst_loc or c.loc)
         if dst in drivers:
             first = drivers[dst]
             raise DiagramError(f"input '{dst}' is driven twice: by '{first.src}' (at {first.loc}) and by '{src}'",
@@ -195,7 +195,8 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
         for pname in node.in_ports:
             if pname not in node.drivers:
                 raise DiagramError(f"input port '{pname}' of block '{path}' ({node.cls.type_name}) is not "
-                                   "connected", node.spec.loc)
+                                   f"connected: add a connection 'SOURCE.PORT -> {_local(path)}.{pname}'",
+                                   node.spec.loc)
     # subsystem ports declared but never used from outside are also unconnected
     for sub_path, sub in subs.items():
         for pname in sub.inputs:
@@ -209,11 +210,24 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
     model._virtual = {ep: real_source(c.src, c.loc) for ep, c in drivers.items() if ep.block in subs}  # type: ignore
 
 
+def _local(path: str) -> str:
+    """A block's name as written in its own file ('sub/pi' -> 'pi')."""
+    return path.rsplit("/", 1)[-1]
+
+
 def _subsystem_loc(model: Model, sub_path: str) -> Location:
     for spec in model.blocks.values():
         if spec.path.startswith(sub_path + "/"):
             return spec.scope.overrides and next(iter(spec.scope.overrides.values()))[2] or spec.loc
     return model.loc
+
+
+def _param_loc(node: Node, exc: Exception) -> Location:
+    """Where the parameter an error message names ('x0') is written, else the block."""
+    for pname in node.spec.raw_params:
+        if f"'{pname}'" in str(exc):
+            return node.spec.param_locs.get(pname, node.spec.loc)
+    return node.spec.loc
 
 
 def _conn_loc(node: Node, port: str) -> Location:
@@ -235,8 +249,11 @@ def _widths(model: Model, nodes: dict[str, Node]) -> None:
             loc = _conn_loc(node, port) if port else node.spec.loc
             detail = ""
             if port:
-                src = node.drivers[port]
-                detail = f" (driven by '{src[0]}.{src[1]}', width {out_w.get(src)})"
+                known = [(p, node.drivers[p]) for p in node.in_ports if out_w.get(node.drivers[p]) is not None]
+                if port not in dict(known):
+                    known.append((port, node.drivers[port]))
+                detail = " (" + "; ".join(f"'{p}' is driven by '{s[0]}.{s[1]}', width {out_w.get(s)}"
+                                          for p, s in known) + ")"
             raise DiagramError(f"width mismatch at block '{node.path}' ({node.cls.type_name}) port "
                                f"'{exc.port}': {exc}{detail}", loc) from None
         except ParamError as exc:
@@ -421,8 +438,12 @@ def _lay_out(model: Model, order: list[Node], graph: nx.DiGraph, dt: float,
     for node in order:
         try:
             packed = np.asarray(node.block.pack(), dtype=float).ravel()
+            # initial states are computed again at every reset; a value that does not fit (an
+            # initial condition of the wrong length) is reported here, where the diagram is known
+            node.block.initial_x(0)
+            node.block.initial_z(0)
         except (ParamError, WidthError) as exc:
-            raise DiagramError(f"block '{node.path}' ({node.cls.type_name}): {exc}", node.spec.loc) from None
+            raise DiagramError(f"block '{node.path}' ({node.cls.type_name}): {exc}", _param_loc(node, exc)) from None
         node.p_slice = (p, p + packed.size)
         node._packed = packed  # type: ignore[attr-defined]
         p += packed.size

@@ -103,6 +103,9 @@ def evaluate(text: str, names: Mapping[str, Any]) -> Any:
                 raise ExpressionError(f"cannot evaluate '{text}': the result is too large")
             if isinstance(left, list) or isinstance(right, list):
                 return (_BINOPS[type(node.op)](np.asarray(left, float), np.asarray(right, float))).tolist()
+            if isinstance(node.op, ast.Pow) and isinstance(left, int) and isinstance(right, int) \
+                    and abs(right) > 64:
+                left = float(left)      # huge integer powers would take forever; floats overflow cleanly
             return _BINOPS[type(node.op)](left, right)
         if isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
             val = ev(node.operand)

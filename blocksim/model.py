@@ -27,6 +27,7 @@ BLOCK_KEYS = ("type", "params", "sample_time", "file", "description")
 SOLVER_KEYS = ("method", "dt", "stop_time")
 LOG_KEYS = ("file", "signals", "decimation")
 SOLVERS = ("ode1", "ode2", "ode4")
+MAX_STRUCTURAL = 1_000_000   # largest structural integer (port count, signal width) a block may be given
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _ARROW = "->"
 
@@ -56,6 +57,7 @@ class BlockSpec:
     sample_time_loc: Location
     loc: Location
     index: int                       # declaration order, for stable sorting
+    param_key_locs: dict[str, Location] = field(default_factory=dict)   # where each parameter's name is
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,9 @@ class Endpoint:
 class Connection:
     src: Endpoint
     dst: Endpoint
-    loc: Location
+    loc: Location                        # the connection as written
+    src_loc: Location | None = None      # where the source endpoint is written in it
+    dst_loc: Location | None = None      # ... and the destination endpoint
 
 
 @dataclass
@@ -265,11 +269,13 @@ class _Flattener:
                 path=path, cls=cls, raw_params=dict(params),
                 param_locs={k: value_loc(params, k, bloc) for k in params}, scope=scope,
                 sample_time=spec.get("sample_time"), sample_time_loc=value_loc(spec, "sample_time", bloc),
-                loc=bloc, index=self._count)
+                loc=bloc, index=self._count, param_key_locs={k: key_loc(params, k, bloc) for k in params})
             self._count += 1
+        text = self.texts.get(os.path.abspath(file), self.texts.get(file, ""))
+        lines = text.splitlines()
         for i, item in enumerate(_as_list(root.get("connections", []), root, "connections", top)):
             cloc = value_loc(root["connections"], i, top)
-            self.connections.extend(_parse_connection(item, cloc, prefix))
+            self.connections.extend(_parse_connection(item, cloc, prefix, lines))
 
     def _subsystem(self, name, path, spec, params, file, base_dir, scope, stack, bloc) -> None:
         child_file = spec.get("file")
@@ -353,28 +359,50 @@ def _parse_endpoint(text: str, loc: Location, prefix: str) -> Endpoint:
     return Endpoint(f"{prefix}/{block}" if prefix else block, port or None)
 
 
-def _parse_connection(item: Any, loc: Location, prefix: str) -> list[Connection]:
+def _part_loc(lines: list[str], loc: Location, item: str, offset: int) -> Location:
+    """The location of ``item[offset:]`` when ``item`` is written on one line at ``loc`` (plain or
+    quoted); else ``loc`` itself."""
+    if not lines or not 1 <= loc.line <= len(lines) or loc.col < 1:
+        return loc
+    line, start = lines[loc.line - 1], loc.col - 1
+    if line.startswith(item, start):
+        return Location(loc.file, loc.line, start + offset + 1)
+    if line[start:start + 1] in ("'", '"') and line.startswith(item, start + 1):
+        return Location(loc.file, loc.line, start + offset + 2)
+    return loc
+
+
+def _parse_connection(item: Any, loc: Location, prefix: str, lines: list[str] | None = None) -> list[Connection]:
     if not isinstance(item, str) or _ARROW not in item:
         raise DiagramError(f"a connection must be a string 'src.port -> dst.port' or 'src.port -> [a.u, b.u]', "
                            f"got {item!r}", loc)
-    left, _, right = item.partition(_ARROW)
-    right = right.strip()
+    lines = lines or []
+    left, _, right_raw = item.partition(_ARROW)
+    right = right_raw.strip()
     if _ARROW in right:
         raise DiagramError("one arrow per connection: write a chain as separate connections", loc)
-    src = _parse_endpoint(left, loc, prefix)
+    src_loc = _part_loc(lines, loc, item, len(left) - len(left.lstrip()))
+    src = _parse_endpoint(left, src_loc, prefix)
     if src.block == prefix and prefix and left.strip().startswith("out."):
-        raise DiagramError(f"'{left.strip()}' is an output of this subsystem: it can only be driven", loc)
+        raise DiagramError(f"'{left.strip()}' is an output of this subsystem: it can only be driven", src_loc)
+    right_at = len(left) + len(_ARROW) + len(right_raw) - len(right_raw.lstrip())   # offset of 'right' in item
     if right.startswith("[") and right.endswith("]"):
-        targets = [t for t in right[1:-1].split(",") if t.strip()]
+        targets = []
+        cursor = right_at + 1
+        for t in right[1:-1].split(","):
+            if t.strip():
+                targets.append((t, cursor + len(t) - len(t.lstrip())))
+            cursor += len(t) + 1
         if not targets:
             raise DiagramError("empty target list", loc)
     else:
-        targets = [right]
+        targets = [(right, right_at)]
     out = []
-    for t in targets:
+    for t, at in targets:
+        dst_loc = _part_loc(lines, loc, item, at)
         if t.strip().startswith("in.") and prefix:
-            raise DiagramError(f"'{t.strip()}' is an input of this subsystem: it can only be read", loc)
-        out.append(Connection(src, _parse_endpoint(t, loc, prefix), loc))
+            raise DiagramError(f"'{t.strip()}' is an input of this subsystem: it can only be read", dst_loc)
+        out.append(Connection(src, _parse_endpoint(t, dst_loc, prefix), loc, src_loc, dst_loc))
     return out
 
 
@@ -474,12 +502,14 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
             full = f"{path}.{pname}"
             if full in overrides:
                 raw, loc = overrides[full], Location("--set")
-            given[pname] = _resolve(raw, names, loc, f"block '{path}' parameter '{pname}'", kind)
+            given[pname] = _resolve(raw, names, loc, f"block '{path}' ({spec.cls.type_name}): parameter '{pname}'",
+                                    kind)
         for full, raw in overrides.items():
             bpath, _, pname = full.rpartition(".")
             if bpath == path and pname not in given:
                 kind = spec.cls.params[pname].kind
-                given[pname] = _resolve(raw, names, Location("--set"), f"block '{path}' parameter '{pname}'", kind)
+                given[pname] = _resolve(raw, names, Location("--set"),
+                                        f"block '{path}' ({spec.cls.type_name}): parameter '{pname}'", kind)
         try:
             try:
                 out[path] = coerce_values(spec.cls, given)
@@ -490,9 +520,17 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
         except ParamError as exc:
             bad = next((p for p in spec.raw_params if f"'{p}'" in str(exc)), None)
             loc = spec.param_locs.get(bad, spec.loc) if bad else spec.loc
+            if bad is not None and bad not in spec.cls.params:     # a misspelt name: point at the name
+                loc = spec.param_key_locs.get(bad, loc)
             if bad and f"{path}.{bad}" in overrides:
                 loc = Location("--set")
             raise DiagramError(f"block '{path}' ({spec.cls.type_name}): {exc}", loc) from None
+        for pname, pspec in spec.cls.params.items():
+            value = out[path][pname]
+            if pspec.structural and pspec.kind == "int" and abs(value) > MAX_STRUCTURAL:
+                loc = Location("--set") if f"{path}.{pname}" in overrides else spec.param_locs.get(pname, spec.loc)
+                raise DiagramError(f"block '{path}' ({spec.cls.type_name}): parameter '{pname}' = {value} is too "
+                                   f"large: it sets a port count or a signal width (at most {MAX_STRUCTURAL})", loc)
     return out
 
 

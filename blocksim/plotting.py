@@ -1,6 +1,9 @@
 """Waveform plots (PNG) from HDF5 logs, and diagram drawings (SVG/PNG/DOT) with rates coloured."""
 from __future__ import annotations
 
+import shutil
+import subprocess
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -69,6 +72,11 @@ def draw_graph(layout, out_path: str) -> str:
     if out_path.endswith(".dot"):
         with open(out_path, "w", encoding="utf-8") as fh:
             fh.write(to_dot(layout))
+        return out_path
+    dot = shutil.which("dot")
+    if dot:   # Graphviz lays diagrams out best; matplotlib below is the fallback without it
+        fmt = "svg" if out_path.endswith(".svg") else "png"
+        subprocess.run([dot, f"-T{fmt}", "-o", out_path], input=to_dot(layout).encode(), check=True)
         return out_path
     g = nx.DiGraph()
     for n in layout.nodes:

@@ -88,8 +88,9 @@ class Simulation:
             self.p[slice(*node.p_slice)] = node._packed
         self.k = 0
         self.seed = self.model.seed
+        self._no_log = np.zeros((1, 1))
         # Compile (or load from numba's cache) now, so that no run's timing includes it.
-        self.module.chunk(0, 0, self.dt, self.mem, np.zeros((1, 1)), False, 1)
+        self.module.chunk(0, 0, self.dt, self.mem, self._no_log, False, 1)
         self.reset(self.model.seed)
 
     # -- state -----------------------------------------------------------------------------
@@ -129,7 +130,11 @@ class Simulation:
         self.seed = self.model.seed if seed is None else int(seed)
         self.sig[:], self.x[:], self.z[:] = self._initial_states(self.seed)
         self.k = 0
-        self.module.outputs_at(0, self.dt, self.mem)
+        self._outputs_at(0)
+
+    def _outputs_at(self, k: int) -> None:
+        """Recompute every output at step k from the current state (no state changes)."""
+        self.module.chunk(k, 0, self.dt, self.mem, self._no_log, False, 1)
 
     def snapshot(self) -> Snapshot:
         """Copy the whole state."""
@@ -239,43 +244,56 @@ class Simulation:
         """Advance by ``n_steps`` base steps without logging; signals then hold the outputs at the new time."""
         if n_steps <= 0:
             return
-        empty = np.zeros((1, 1))
-        self.module.chunk(self.k, int(n_steps), self.dt, self.mem, empty, False, 1)
+        self.module.chunk(self.k, int(n_steps), self.dt, self.mem, self._no_log, False, 1)
         self.k += int(n_steps)
-        self.module.outputs_at(self.k, self.dt, self.mem)
 
     def _chunk_steps(self) -> int:
         return max(MIN_CHUNK_STEPS, int(round(CHUNK_SECONDS / self.dt)))
 
     def _check_finite(self, snap: Snapshot, n: int) -> None:
-        """After a chunk: if anything went NaN/Inf, replay it step by step to name the first block and port."""
+        """After a chunk: if anything went NaN/Inf, replay it step by step from its snapshot to
+        name the first block and port, and the time."""
         if np.isfinite(self.sig).all() and np.isfinite(self.x).all() and np.isfinite(self.z).all():
             return
         self.restore(snap)
-        empty = np.zeros((1, 1))
-        for i in range(n):
+        for i in range(n + 1):
             k = self.k
-            self.module.outputs_at(k, self.dt, self.mem)
-            bad = self._first_bad()
+            if i > 0:
+                bad = self._first_bad(outputs=False)
+                if bad:
+                    raise SimulationError(f"{bad} became non-finite during the step from t = "
+                                          f"{(k - 1) * self.dt:.9g} s (step {k - 1}){self._bad_inputs(bad)}")
+            bad = self._first_bad(states=False)
             if bad:
-                raise SimulationError(f"{bad} became {'NaN' if bad.endswith('NaN') else 'non-finite'} at t = "
-                                      f"{k * self.dt:.9g} s (step {k})".replace(" NaN became NaN", " became NaN"))
-            self.module.chunk(k, 1, self.dt, self.mem, empty, False, 1)
+                raise SimulationError(f"{bad} became non-finite at t = {k * self.dt:.9g} s (step {k})")
+            if i == n:
+                break
+            self.module.chunk(k, 1, self.dt, self.mem, self._no_log, False, 1)
             self.k += 1
-            bad = self._first_bad()
-            if bad:
-                raise SimulationError(f"{bad} became non-finite during the step from t = {k * self.dt:.9g} s "
-                                      f"(step {k})")
         raise SimulationError("a value became non-finite and could not be traced to a block")
 
-    def _first_bad(self) -> str:
+    def _bad_inputs(self, description: str) -> str:
+        """For a block whose state went bad: which of its inputs are non-finite now, and from where."""
+        path = description.split("'")[1]
+        node = self._by_path[path]
+        parts = []
+        for pname, (src, sport) in node.drivers.items():
+            a, b = self._by_path[src].out_slices[sport]
+            if not np.isfinite(self.sig[a:b]).all():
+                parts.append(f"input '{pname}' is fed by output '{sport}' of block '{src}' "
+                             f"({self._by_path[src].cls.type_name}), non-finite at t = {self.t:.9g} s")
+        return "; " + "; ".join(parts) if parts else ""
+
+    def _first_bad(self, outputs: bool = True, states: bool = True) -> str:
+        """The first block (in execution order) with a non-finite output or state, described."""
         for node in self.layout.nodes:
-            for o, (a, b) in node.out_slices.items():
-                if not np.isfinite(self.sig[a:b]).all():
-                    return f"output '{o}' of block '{node.path}' ({node.cls.type_name})"
-            if node.block.n_x and not np.isfinite(self.x[slice(*node.x_slice)]).all():
+            if outputs:
+                for o, (a, b) in node.out_slices.items():
+                    if not np.isfinite(self.sig[a:b]).all():
+                        return f"output '{o}' of block '{node.path}' ({node.cls.type_name})"
+            if states and node.block.n_x and not np.isfinite(self.x[slice(*node.x_slice)]).all():
                 return f"a continuous state of block '{node.path}' ({node.cls.type_name})"
-            if node.block.n_z and not np.isfinite(self.z[slice(*node.z_slice)]).all():
+            if states and node.block.n_z and not np.isfinite(self.z[slice(*node.z_slice)]).all():
                 return f"a discrete state of block '{node.path}' ({node.cls.type_name})"
         return ""
 
@@ -323,7 +341,8 @@ class Simulation:
                 rows_total += rows
                 if bar is not None:
                     bar.update(n)
-            self.module.outputs_at(self.k, self.dt, self.mem)
+            if total == 0:
+                self._outputs_at(self.k)
             if log is not False and self.k % dec == 0 and self.k >= k_first:
                 row = self._log_row()
                 if writer is not None:
@@ -389,7 +408,7 @@ class Simulation:
                 raise SimulationError(f"batch member {b}: {exc.message}") from None
             sig, x, z = self._initial_states(seeds[b], {node.path: new for node, new in changed})
             MEM[b, m.O_SIG:m.O_SIG + m.N_SIG], MEM[b, m.O_X:m.O_X + m.N_X], MEM[b, m.O_Z:m.O_Z + m.N_Z] = sig, x, z
-            m.outputs_at(0, self.dt, MEM[b])
+            m.chunk(0, 0, self.dt, MEM[b], self._no_log, False, 1)
         dec = int(self.model.log["decimation"])
         k_stop = int(round(stop / self.dt))
         chunk = self._chunk_steps()
@@ -416,8 +435,7 @@ class Simulation:
                 if bad:
                     raise SimulationError(f"batch member {bad[0]} became non-finite before t = {done * self.dt:.6g} "
                                           "s; run it alone to name the block")
-            for b in range(B):
-                m.outputs_at(k_stop, self.dt, MEM[b])
+            for b in range(B):       # each chunk ends with the outputs at its final step
                 if k_stop % dec == 0:
                     row = self._log_row(MEM[b, m.O_SIG:m.O_SIG + m.N_SIG], k_stop)[None, :]
                     if writers[b] is not None:

@@ -27,16 +27,29 @@ def _loc(file: str, node: yaml.Node) -> Location:
     return Location(file, node.start_mark.line + 1, node.start_mark.column + 1)
 
 
-def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node, memo: dict | None = None) -> Any:
+ALIAS_ITEMS = 100_000   #: how many items aliases may add to a file beyond those it spells out
+
+
+class _Memo(dict):
+    """Node id -> converted value; ``sizes`` counts each value's items with aliases expanded."""
+
+    def __init__(self, written: int, extra: int = ALIAS_ITEMS):
+        super().__init__()
+        self.sizes: dict[int, int] = {}
+        self.limit = written + extra   # the items a text can hold, plus what aliases may add
+        self.extra = extra
+
+
+def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node, memo: _Memo | None = None) -> Any:
     # ``memo`` maps a node already converted to its value, so that an alias (``*name``) reuses its
     # anchor's value instead of converting it again (aliases of aliases would grow exponentially),
     # and a node met again while still being converted is a recursive alias.
-    memo = {} if memo is None else memo
+    memo = _Memo(10 ** 6) if memo is None else memo
     key = id(node)
     if key in memo:
         if memo[key] is _IN_PROGRESS:
-            raise DiagramError("recursive YAML alias: an anchor ('&name') is used ('*name') inside itself",
-                               _loc(file, node))
+            raise DiagramError("recursive YAML alias: the value of this anchor ('&name') uses the anchor itself "
+                               "('*name')", _loc(file, node))
         return memo[key]
     memo[key] = _IN_PROGRESS
     if isinstance(node, yaml.MappingNode):
@@ -67,11 +80,27 @@ def _convert(file: str, loader: yaml.SafeLoader, node: yaml.Node, memo: dict | N
             kind = str(node.tag).rsplit(":", 1)[-1]
             raise DiagramError(f"cannot read {str(node.value)[:40]!r} as a YAML {kind} ({exc}); put it in quotes "
                                "to make it text", _loc(file, node)) from None
+    children = [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else \
+        node.value if isinstance(node, yaml.SequenceNode) else []
+    size = 1 + sum(memo.sizes[id(n)] for n in children)
+    if size > memo.limit:    # "billion laughs": aliases of aliases expanding to an enormous value
+        raise DiagramError(f"YAML aliases ('*name') expand this value to more than {memo.extra} items beyond "
+                           "what the file spells out", _loc(file, node))
+    memo.sizes[id(node)] = size
     memo[id(node)] = out
     return out
 
 
 _IN_PROGRESS = object()
+
+
+#: PyYAML's terse problems, and what usually causes them in a diagram
+_HINTS = (
+    ("expected <block end>", "check the indentation: keys of one mapping must start in the same column"),
+    ("mapping values are not allowed here", "a ':' inside a value: put the value in quotes, or check the "
+                                            "indentation"),
+    ("found character '\\t' that cannot start any token", "use spaces, not tabs, to indent"),
+)
 
 
 def load_yaml_text(text: str, file: str) -> Any:
@@ -82,7 +111,8 @@ def load_yaml_text(text: str, file: str) -> Any:
         node = loader.get_single_node()
         if node is None:
             raise DiagramError("the file is empty", Location(file, 1, 1))
-        return _convert(file, loader, node)
+        # a file can hold as many items as its text allows; aliases may add ALIAS_ITEMS more
+        return _convert(file, loader, node, _Memo(len(text)))
     except yaml.reader.ReaderError as exc:   # a character YAML does not allow (NUL, control characters)
         pos = max(0, min(int(exc.position), len(text)))
         line = text.count("\n", 0, pos) + 1
@@ -98,6 +128,10 @@ def load_yaml_text(text: str, file: str) -> Any:
         if exc.problem and exc.context and cmark is not None and mark is not None and \
                 (cmark.line, cmark.column) != (mark.line, mark.column):
             problem += f" ({exc.context} that starts at line {cmark.line + 1}, column {cmark.column + 1})"
+        for start, hint in _HINTS:
+            if (exc.problem or "").startswith(start):
+                problem += f"; {hint}"
+                break
         raise DiagramError(f"YAML syntax error: {problem}", loc) from None
     except yaml.YAMLError as exc:
         raise DiagramError(f"YAML error: {exc}", Location(file)) from None
@@ -114,9 +148,11 @@ def load_yaml_file(path: str) -> tuple[Any, str]:
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
     except FileNotFoundError:
-        raise DiagramError(f"file not found: {path}") from None
+        raise DiagramError("file not found", Location(path)) from None
+    except UnicodeDecodeError as exc:
+        raise DiagramError(f"not a UTF-8 text file (byte {exc.start} cannot be decoded)", Location(path)) from None
     except OSError as exc:
-        raise DiagramError(f"cannot read {path}: {exc.strerror}") from None
+        raise DiagramError(f"cannot read the file: {exc.strerror}", Location(path)) from None
     return load_yaml_text(text, path), text
 
 

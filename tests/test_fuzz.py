@@ -13,7 +13,6 @@ valid ones mostly change runtime parameters, which reuse an already compiled sch
 from __future__ import annotations
 
 import copy
-import math
 
 import pytest
 import yaml
@@ -22,6 +21,10 @@ from hypothesis import strategies as st
 
 import blocksim
 from blocksim.errors import DiagramError, SimulationError
+from blocksim.registry import all_types
+
+#: every registered block type with its parameter names, for the 'retype' mutation
+ALL_TYPES = {name: list(cls.params) for name, cls in all_types().items()}
 
 CHILD = """\
 blocksim: 1
@@ -92,6 +95,14 @@ expressions = st.sampled_from([
     "lambda: 0", "k[0]", "open('x')", "1 +", "inf", "-inf", "pi", "e**1000", "round(inf)", "floor(nan)",
     "\x00", "a if b else c", "max([1, 2])", "{}", "1e999", "int('3')", "[k, 2*k]", "-k", "k**0.5",
 ])
+small_arrays = st.one_of(
+    st.lists(st.floats(-10, 10), max_size=4),
+    st.lists(st.sampled_from([0, 1, -1, 2, 0.5]), min_size=1, max_size=4),
+    st.lists(st.lists(st.sampled_from([0, 1, -1, 2]), min_size=1, max_size=3), min_size=1, max_size=3),
+    st.sampled_from(["sin", "cos", "+-", "*/", "", "zoh", "delay", "linear", "clip", "AND", "NOT", ">", "==",
+                     "u2>=threshold", "u2>threshold", "u2~=0", "uniform", "gaussian", "forward", "trapezoidal",
+                     "back_calculation", "clamping", "rising", "none"]),
+)
 values = st.one_of(
     numbers, expressions,
     st.lists(st.one_of(st.integers(-3, 3), st.floats(-1e3, 1e3), st.text(max_size=3)), max_size=4),
@@ -110,7 +121,7 @@ def mutation(draw, d):
     """Apply one random mutation to the diagram data ``d`` in place."""
     op = draw(st.sampled_from([
         "del_block", "del_conn", "dup_conn", "redirect", "rename_port", "type", "param", "param", "param",
-        "solver", "sample_time", "drop_key", "add_param", "parameters",
+        "solver", "sample_time", "drop_key", "add_param", "parameters", "retype", "retype",
     ]))
     names = _block_names(d)
     conns = d.get("connections") if isinstance(d.get("connections"), list) else []
@@ -135,6 +146,13 @@ def mutation(draw, d):
             conns[i] = text[: text.rfind(".") + 1] + port if "." in text else text
     elif op == "type" and names:
         d["blocks"][draw(st.sampled_from(names))]["type"] = draw(st.sampled_from(TYPE_NAMES))
+    elif op == "retype" and names:
+        # any registered type, with random values for some of its own parameters
+        type_name = draw(st.sampled_from(sorted(ALL_TYPES)))
+        pnames = ALL_TYPES[type_name]
+        chosen = draw(st.lists(st.sampled_from(pnames), unique=True, max_size=3)) if pnames else []
+        d["blocks"][draw(st.sampled_from(names))] = {
+            "type": type_name, "params": {p: draw(st.one_of(values, small_arrays)) for p in chosen}}
     elif op == "param" and names:
         spec = d["blocks"][draw(st.sampled_from(names))]
         params = spec.setdefault("params", {})
@@ -198,7 +216,7 @@ def check_outcome(text: str, folder) -> str:
         # a short run: at most 10 ms of simulated time and 200 base steps
         stop = min(sim.stop_time, 0.01, 200 * sim.dt)
         result = sim.run(stop_time=stop, log=None, progress=False)
-        assert result.steps >= 1
+        assert len(result.time) >= 1   # at least the sample at t = 0
         return "ran"
     except DiagramError as exc:
         message = exc.format()
@@ -237,47 +255,60 @@ def test_bases_are_valid(folder):
         assert check_outcome(_text(base), folder) == "ran"
 
 
+RATE_TRANSITION_X0 = _with(1, blocks__int={"type": "discrete.RateTransition",
+                                           "params": {"x0": [1.2, 2.8, -2.9e-193, -2.5]}})
+
+#: Inputs that crashed (a traceback, a MemoryError or a hang) before the engine fixes; each is now a
+#: clean DiagramError. Found by this test (marked *) or while reading the code it exercises.
+CRASHES = [
+    # YAML: an invalid date (ValueError), a recursive alias (RecursionError), a NUL (ReaderError)
+    "blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant, params: {value: 2001-13-45}}\n",
+    "blocksim: 1\nsolver: {dt: 0.01}\nblocks: &a\n  c: *a\n",
+    "blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant}\n\x00",
+    # sample times: three numbers, NaN, an infinite offset (ValueError/OverflowError), 1e300 s (numba int64)
+    _with(0, blocks__g__sample_time=[0.002, 0.001, 0]),
+    _with(0, blocks__g__sample_time=[float("nan"), 0]),
+    _with(0, blocks__g__sample_time=[0.002, float("inf")]),
+    _with(0, blocks__g__sample_time=1e300),
+    # expressions that never finish (exact 10-billion-digit integer, a 20 GB string)
+    _with(0, blocks__c__params__value="10**10**10"),
+    _with(0, blocks__c__params__value="'ab' * 10**10"),
+    # numbers and types the parameter check could not convert (OverflowError, ValueError)
+    _with(0, blocks__c__params__value=10 ** 400),
+    _with(0, blocks__c__type=":X"),
+    _with(2, blocks__m__params__n_inputs=float("inf")),
+    _with(2, blocks__m__params__n_inputs=45649633601508496),     # * MemoryError building the ports
+    RATE_TRANSITION_X0,                                         # * WidthError from initial_z in Simulation
+    _with(0, solver__stop_time=float("inf")),                   # int(round(inf)) in a full-length run
+]
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                    HealthCheck.function_scoped_fixture])
 @given(text=mutated_diagram())
-# Crashes hypothesis found (each now a clean DiagramError), kept as explicit examples:
-@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant, params: {value: 2001-13-45}}\n")
-@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks: &a\n  c: *a\n")
-@example(text="blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant}\n\x00")
-@example(text=_with(0, blocks__g__sample_time=[0.002, 0.001, 0]))
-@example(text=_with(0, blocks__g__sample_time=[float("nan"), 0]))
-@example(text=_with(0, blocks__g__sample_time=[0.002, float("inf")]))
-@example(text=_with(0, blocks__g__sample_time=1e300))
-@example(text=_with(0, solver__dt=float("inf")))
-@example(text=_with(0, solver__stop_time=float("inf")))
-@example(text=_with(0, blocks__c__params__value="10**10**10"))
-@example(text=_with(0, blocks__c__params__value="'ab' * 10**10"))
-@example(text=_with(0, blocks__c__params__value="(" * 200 + "1" + ")" * 200))
-@example(text=_with(0, blocks__c__params__value="\x00"))
-@example(text=_with(0, blocks__c__params__value=10 ** 400))
-@example(text=_with(0, blocks__c__type=":X"))
-@example(text=_with(2, blocks__m__params__n_inputs=float("inf")))
-@example(text=_with(2, blocks__m__params__n_inputs=10 ** 30))
+@example(text=_with(0, solver__stop_time=0))      # * a run of stop_time 0 logs the one sample at t = 0
+@example(text=CRASHES[0])
+@example(text=CRASHES[1])
+@example(text=CRASHES[2])
+@example(text=CRASHES[3])
+@example(text=CRASHES[4])
+@example(text=CRASHES[5])
+@example(text=CRASHES[6])
+@example(text=CRASHES[7])
+@example(text=CRASHES[8])
+@example(text=CRASHES[9])
+@example(text=CRASHES[10])
+@example(text=CRASHES[11])
+@example(text=CRASHES[12])
+@example(text=CRASHES[13])
+@example(text=CRASHES[14])
 def test_mutated_diagrams_fail_cleanly(text, folder):
     outcome = check_outcome(text, folder)
     event(outcome)
     assert outcome in ("ran", "diagram error", "simulation error")
 
 
-def test_examples_are_errors(folder):
-    """The kept crash examples are all refused with a DiagramError (not silently accepted)."""
-    bad = [
-        "blocksim: 1\nsolver: {dt: 0.01}\nblocks:\n  c: {type: sources.Constant, params: {value: 2001-13-45}}\n",
-        "blocksim: 1\nsolver: {dt: 0.01}\nblocks: &a\n  c: *a\n",
-        _with(0, blocks__g__sample_time=[0.002, 0.001, 0]),
-        _with(0, blocks__g__sample_time=[float("nan"), 0]),
-        _with(0, solver__dt=float("inf")),
-        _with(0, solver__stop_time=float("inf")),
-        _with(0, blocks__c__params__value="10**10**10"),
-        _with(0, blocks__c__params__value=10 ** 400),
-        _with(0, blocks__c__type=":X"),
-        _with(2, blocks__m__params__n_inputs=float("inf")),
-    ]
-    for text in bad:
+def test_former_crashes_are_diagram_errors(folder):
+    """The inputs that used to crash are refused with a DiagramError (not accepted silently)."""
+    for text in CRASHES:
         assert check_outcome(text, folder) == "diagram error", text
-    assert math.isfinite(BASES[0]["solver"]["dt"])

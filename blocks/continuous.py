@@ -130,9 +130,11 @@ class TransferFunction(Block):
         return np.concatenate([[float(a.size - 1), b[0]], a[1:], c])
 
     # p = [n, D, a_1 … a_n, c_1 … c_n]; x = n states per element
+    # The order comes from the state count (a constant in the compiled schedule), not from
+    # p[0], so the loops unroll; p[0] still records it for readers of the packed array.
     @staticmethod
     def output(t, x, z, u, p, y):
-        m = int(p[0])
+        m = x.size // y.size
         d = p[1]
         for k in range(y.size):
             acc = 0.0
@@ -145,9 +147,9 @@ class TransferFunction(Block):
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
-        m = int(p[0])
-        if m == 0:
+        if x.size == 0:
             return
+        m = x.size // u.size
         for k in range(u.size):
             base = k * m
             acc = u[k]

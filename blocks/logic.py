@@ -30,7 +30,7 @@ class Switch(Block):
     """
 
     type_name = "logic.Switch"
-    params = {"criterion": Param("choice", "u2>=threshold", choices=SWITCH_CRITERIA,
+    params = {"criterion": Param("choice", "u2>=threshold", choices=SWITCH_CRITERIA, structural=True,
                                  doc="test applied to the control input"),
               "threshold": Param("float", 0.0, doc="threshold of the criterion")}
     inputs = {"u1": In(), "control": In(), "u3": In(width="u1")}
@@ -84,7 +84,7 @@ class Relational(Block):
     """
 
     type_name = "logic.Relational"
-    params = {"operator": Param("choice", "==", choices=RELATIONAL_OPERATORS, doc="the relation")}
+    params = {"operator": Param("choice", "==", choices=RELATIONAL_OPERATORS, structural=True, doc="the relation")}
     inputs = {"u1": In(), "u2": In()}
     outputs = {"y": Out(width="u1")}
 
@@ -138,7 +138,7 @@ class Logic(Block):
     """
 
     type_name = "logic.Logic"
-    params = {"operator": Param("choice", "AND", choices=LOGIC_OPERATORS, doc="the logical operator"),
+    params = {"operator": Param("choice", "AND", choices=LOGIC_OPERATORS, structural=True, doc="the logical operator"),
               "n_inputs": Param("int", 2, min=1, structural=True, doc="number of input ports (not for NOT)")}
     outputs = {"y": Out(width="u1")}
 

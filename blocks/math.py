@@ -145,7 +145,7 @@ class MathFunction(Block):
     """
 
     type_name = "math.MathFunction"
-    params = {"function": Param("choice", "sin", choices=MATH_FUNCTIONS, doc="the function applied")}
+    params = {"function": Param("choice", "sin", choices=MATH_FUNCTIONS, structural=True, doc="the function applied")}
     inputs = {"u": In()}
     outputs = {"y": Out(width="u")}
 

@@ -55,7 +55,7 @@ class Demux(Block):
     """
 
     type_name = "routing.Demux"
-    params = {"widths": Param("vector", [], doc="width of each output (empty: equal split)"),
+    params = {"widths": Param("vector", [], structural=True, doc="width of each output (empty: equal split)"),
               "n_outputs": Param("int", 0, min=0, structural=True,
                                  doc="number of equal-width outputs (0: len(widths), or 2 without widths)")}
     inputs = {"u": In()}
@@ -118,7 +118,7 @@ class Selector(Block):
     """
 
     type_name = "routing.Selector"
-    params = {"indices": Param("vector", [1.0], doc="1-based indices of the selected elements")}
+    params = {"indices": Param("vector", [1.0], structural=True, doc="1-based indices of the selected elements")}
     inputs = {"u": In()}
     outputs = {"y": Out(width=1)}
 

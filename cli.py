@@ -187,58 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _logged_rows(path: str, fallback: int) -> int:
-    """The samples an interrupted run's log really holds (the signal can land between a chunk's
-    write and the run's own count of it)."""
-    try:
-        import h5py
-        with h5py.File(path, "r") as fh:
-            return int(fh["time"].shape[0])
-    except Exception:   # an unreadable log: report what the run counted
-        return fallback
-
-
-_interrupt = {"consumed": False}
-
-
 def _on_signal(signum, frame):
-    """SIGTERM and Ctrl-C end a run: raise KeyboardInterrupt, so that the run closes its log (every
-    flushed chunk kept) and the command exits 130.
-
-    Not while the HDF5 writer is on the stack (the exception would leave a chunk half written:
-    /time longer than the signals) nor inside a garbage-collector callback (where Python prints
-    and ignores it, and the run would go on to the end): there the signal is sent again a moment
-    later. Until main() has seen the interrupt it is also sent again after a second, in case
-    it was swallowed anywhere else."""
-    if _in_unsafe_code(frame):
-        _send_again(signum, 0.02)
-        return
-    _send_again(signum, 1.0)
-    raise KeyboardInterrupt
-
-
-def _in_unsafe_code(frame) -> bool:
-    innermost = True
-    while frame is not None:
-        name = frame.f_code.co_filename
-        if f"{os.sep}h5py{os.sep}" in name or name.endswith(f"{os.sep}h5log.py"):
-            return True
-        if innermost and (name.endswith(f"{os.sep}weakref.py") or frame.f_code.co_name == "__del__"):
-            return True
-        innermost = False
-        frame = frame.f_back
-    return False
-
-
-def _send_again(signum: int, delay: float) -> None:
-    import threading
-
-    def again():
-        if not _interrupt["consumed"]:
-            os.kill(os.getpid(), signum)
-    timer = threading.Timer(delay, again)
-    timer.daemon = True
-    timer.start()
+    """SIGTERM and Ctrl-C end a run after its current chunk (the log keeps every flushed chunk
+    and the command exits 130); outside a run they interrupt at once."""
+    from blocksim.simulation import request_stop
+    if not request_stop():
+        raise KeyboardInterrupt
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -246,7 +200,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     from blocksim.errors import DiagramError, SimulationError
     from blocksim.simulation import Interrupted
     args = build_parser().parse_args(argv)
-    _interrupt["consumed"] = False
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         return args.func(args)
@@ -257,17 +210,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{getattr(args, 'diagram', '')}: error: {exc}", file=sys.stderr)
         return EXIT_MISMATCH
     except Interrupted as exc:
-        _interrupt["consumed"] = True
-        where = f"; {exc.path} holds {_logged_rows(exc.path, exc.rows)} samples up to the interruption" \
-            if exc.path else ""
+        where = f"; {exc.path} holds {exc.rows} samples up to the interruption" if exc.path else ""
         print(f"blocksim: interrupted at t = {exc.t:.6g} s{where}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except KeyboardInterrupt:
-        _interrupt["consumed"] = True
         print("blocksim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
-        _interrupt["consumed"] = True
         for signum, handler in previous.items():
             signal.signal(signum, handler)
 

@@ -167,7 +167,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=60.0,
                     help="seconds before a measurement process is killed (default 60; e.g. 300 for 5 minutes)")
     ap.add_argument("--mem-gb", type=float, default=8.0, help="address-space cap per process, GiB (default 8)")
-    ap.add_argument("--inline", choices=["always", "never"], default=None,
+    ap.add_argument("--inline", choices=["source", "numba", "never"], default=None,
                     help="set BLOCKSIM_INLINE for the measured processes (default: unset, the engine's default)")
     ap.add_argument("--recursion-limit", type=int, default=None,
                     help="sys.setrecursionlimit in the measured processes (default: Python's)")

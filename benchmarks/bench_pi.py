@@ -164,6 +164,7 @@ def main() -> int:
             Contender("blocksim run, no log", lambda: sim.run(stop_time=stop, log=False), n),
             Contender("blocksim raw chunk (log to buffer)", raw, n),
             Contender("hand-fused numba loop (log to buffer)", lambda: fused(n, DT, lg), n),
+            Contender("hand-fused loop, new log array per run", lambda: fused(n, DT, np.empty((n, 3))), n),
         ]
         if bd_contender is not None and n_steps == args.steps[0]:
             cs.append(bd_contender)
@@ -171,10 +172,12 @@ def main() -> int:
         results[n_steps] = cs
         print()
         print(rate_table(cs, f"PI loop, {n} steps ({stop:g} s simulated), {args.reps} interleaved rounds:"))
-        fz = cs[4]
+        fz, fz_new = cs[4], cs[5]
         print("ratios (speed of blocksim over the hand-fused loop):")
         for c in cs[:4]:
             print(ratio_line(c, fz, goal=0.5, label=f"{c.name} / fused"))
+        print("like for like (both return a new log array, as a run does):")
+        print(ratio_line(cs[0], fz_new, goal=0.5, label=f"{cs[0].name} / fused, new log array"))
         if bd_contender is not None and n_steps == args.steps[0]:
             print("ratios (speed of blocksim over bdsim):")
             for c in cs[:4]:

@@ -80,7 +80,14 @@ class H5Log:
         self.file.flush()
 
     def close(self, complete: bool, t_end: float) -> None:
+        """Mark the file complete or not and close it. An append cut short (by an exception in the
+        middle of it) is trimmed away, so every dataset ends at the last whole chunk."""
         if self.file.id.valid:
+            if self.time.shape[0] != self.rows:
+                self.time.resize((self.rows,))
+            for ds in self.datasets:
+                if ds.shape[0] != self.rows:
+                    ds.resize((self.rows,) + ds.shape[1:])
             self.file.attrs["complete"] = bool(complete)
             self.file.attrs["t_end"] = float(t_end)
             self.file.close()

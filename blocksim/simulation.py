@@ -6,6 +6,7 @@ import hashlib
 import math
 import os
 import sys
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -18,6 +19,21 @@ from .h5log import H5Log
 
 CHUNK_SECONDS = 0.1          # simulated time between flushes, progress and Ctrl-C checks
 MIN_CHUNK_STEPS = 100_000    # ... but never fewer base steps than this (keeps Python overhead negligible)
+
+
+_STOP = threading.Event()
+_ACTIVE_RUNS = 0
+
+
+def request_stop() -> bool:
+    """Ask the run in progress to stop after its current chunk (from a signal handler).
+
+    Returns False when no run is in progress (the caller then interrupts as usual). Stopping
+    between chunks, never inside a log write, keeps the HDF5 file consistent."""
+    if _ACTIVE_RUNS:
+        _STOP.set()
+        return True
+    return False
 
 
 class Interrupted(Exception):
@@ -327,8 +343,14 @@ class Simulation:
         start = _time.perf_counter()
         done = 0
         rows_total = 0
+        global _ACTIVE_RUNS
+        _ACTIVE_RUNS += 1
+        _STOP.clear()
         try:
             while done < total:
+                if _STOP.is_set():
+                    _STOP.clear()
+                    raise KeyboardInterrupt
                 n = min(chunk, total - done)
                 snap = self.snapshot()
                 target = data[rows_total:] if keep else buf
@@ -353,12 +375,14 @@ class Simulation:
         except KeyboardInterrupt:
             if writer is not None:
                 writer.close(False, self.t)
-            raise Interrupted(self.t, writer.path if writer else None, rows_total) from None
+            raise Interrupted(self.t, writer.path if writer else None,
+                              writer.rows if writer else rows_total) from None
         except BaseException:
             if writer is not None:
                 writer.close(False, self.t)
             raise
         finally:
+            _ACTIVE_RUNS -= 1
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - start

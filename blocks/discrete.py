@@ -169,7 +169,7 @@ class UnitDelay(Block):
             y[i] = z[i]
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         for i in range(z.size):
             z[i] = u[i]
 
@@ -262,7 +262,7 @@ class RateTransition(Block):
                 y[i] = u[i]
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         for i in range(z.size):
             z[i] = u[i]
 
@@ -383,7 +383,7 @@ class Integrator(Block):
             y[i] = min(max(v, lo), hi)
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         method = p[0]
         rmode = p[1]
         n = int(p[2])
@@ -486,7 +486,7 @@ class TransferFunction(Block):
             y[c] = acc
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         n = u.size
         m = z.size // n if n > 0 else 0
         if m == 0:
@@ -563,7 +563,7 @@ class StateSpace(Block):
 
     # p = [n, m, q, feedthrough, A, B, C, D]; z = [s[n], scratch[n]]
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         n = int(p[0])
         m = int(p[1])
         oa = 4
@@ -665,32 +665,25 @@ class PID(Block):
             y[i] = v
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         n = u.size
         aw = p[0]
-        kp = p[1]
         ki = p[2]
         kd = p[3]
-        lo = p[5]
-        hi = p[6]
         ts = p[8]
         for i in range(n):
             e = u[i]
-            v = kp * e + z[i]
+            g = ki * e
+            d = 0.0
             if kd != 0.0:
                 d = p[4] * (kd * e - z[n + i])
-                v += d
-                z[n + i] += ts * d
-            g = ki * e
-            if aw != 0.0:
-                us = v
-                if v > hi:
-                    us = hi
-                elif v < lo:
-                    us = lo
+            if aw != 0.0:       # anti-windup needs the output before the limits
+                v = p[1] * e + z[i] + d
                 if aw == 1.0:
-                    if (v - us) * g > 0.0:
+                    if (v - y[i]) * g > 0.0:
                         g = 0.0
                 else:
-                    g += p[7] * (us - v)
+                    g += p[7] * (y[i] - v)
             z[i] += ts * g
+            if kd != 0.0:
+                z[n + i] += ts * d

@@ -306,7 +306,7 @@ class RateLimiter(Block):
             y[i] = z[i] + d
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         up = p[0] * p[3]
         down = p[1] * p[3]
         for i in range(z.size):

@@ -307,5 +307,5 @@ class Random(Block):
                 y[i] = p[3] + p[4] * r * math.cos(2.0 * math.pi * u2)
 
     @staticmethod
-    def update(t, x, z, u, p):
+    def update(t, x, z, u, p, y):
         z[1] += 1.0

@@ -7,8 +7,9 @@ Kernels are plain Python functions written in the numba subset, given as static 
     write the outputs ``y`` at time ``t`` from continuous states ``x``, discrete states
     ``z``, the concatenated inputs ``u`` (ports in declaration order) and the packed
     parameters ``p``.
-``update(t, x, z, u, p)``
-    discrete blocks: advance ``z`` in place at a sample hit (after every output is known).
+``update(t, x, z, u, p, y)``
+    discrete blocks: advance ``z`` in place at a sample hit, after every output is known;
+    ``y`` holds this block's outputs at the hit (read it instead of recomputing them).
 ``derivative(t, x, z, u, p, dx)``
     continuous blocks: write ``dx/dt``.
 

@@ -217,7 +217,7 @@ class _Gen:
                            for n in self.with_output() if n.rate.kind == "continuous"], ind)
 
     def updates(self, ind: str) -> list[str]:
-        return self.place([self.guarded(n, "update", "", None) for n in self.layout.nodes
+        return self.place([self.guarded(n, "update", "", self.sl("sig", *n.y_slice)) for n in self.layout.nodes
                            if n.cls.update is not None and n.block.n_z and n.rate.kind != "continuous"], ind)
 
     def derivatives(self, ind: str) -> list[str]:

@@ -47,9 +47,11 @@ class BlockHarness:
         return y
 
     def update(self, t: float, u: Any = None) -> None:
-        """One discrete update (in place on ``self.z``)."""
+        """One discrete update (in place on ``self.z``), given the outputs at the same hit, as the
+        schedule does."""
         if self._upd is not None:
-            self._upd(float(t), self.x, self.z, self._u(u), self.p)
+            y = self.output(t, u)
+            self._upd(float(t), self.x, self.z, self._u(u), self.p, y)
 
     def derivative(self, t: float, u: Any = None) -> np.ndarray:
         """dx/dt at time t."""

@@ -371,9 +371,11 @@ class _Gen:
         return "\n".join(head + kern + consts + ["", ""] + segs + chunk + ["", ""] + batch) + "\n"
 
 
-def _kernel_files_digest(kernels: dict[str, tuple[str, str, str]]) -> str:
+def _kernel_files_digest(modules: set[str]) -> str:
+    """A hash of the source files of every module whose kernels the schedule calls or pastes,
+    so that a change anywhere in them (a helper, a constant) gives a new schedule."""
     h = hashlib.sha256()
-    for module in sorted({m for m, _, _ in kernels.values()}):
+    for module in sorted(modules):
         mod = importlib.import_module(module)
         try:
             src = inspect.getsource(mod)
@@ -389,7 +391,9 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
     source = gen.source()
     h = hashlib.sha256()
     h.update(source.encode())
-    h.update(_kernel_files_digest(gen.kernels).encode())
+    modules = {m for m, _, _ in gen.kernels.values()} | {m for m, _, _ in gen.sources} | \
+        {m for m, _ in gen.imports}
+    h.update(_kernel_files_digest(modules).encode())
     h.update(f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
              f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES}".encode())
     digest = h.hexdigest()[:20]

@@ -216,10 +216,8 @@ def _local(path: str) -> str:
 
 
 def _subsystem_loc(model: Model, sub_path: str) -> Location:
-    for spec in model.blocks.values():
-        if spec.path.startswith(sub_path + "/"):
-            return spec.scope.overrides and next(iter(spec.scope.overrides.values()))[2] or spec.loc
-    return model.loc
+    """Where the parent file declares subsystem ``sub_path``."""
+    return model.subsystems[sub_path].block_loc or model.loc
 
 
 def _param_loc(node: Node, exc: Exception) -> Location:

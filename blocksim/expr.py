@@ -51,15 +51,6 @@ def _huge_power(base: Any, exponent: Any) -> bool:
     return exponent * math.log2(abs(base)) > 1100
 
 
-def names_in(text: str) -> set[str]:
-    """The free names an expression refers to (for dependency tracking)."""
-    try:
-        tree = ast.parse(text, mode="eval")
-    except (SyntaxError, ValueError, RecursionError, MemoryError):
-        return set()
-    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - set(FUNCTIONS) - set(CONSTANTS)
-
-
 def evaluate(text: str, names: Mapping[str, Any]) -> Any:
     """Evaluate a parameter expression with the given names in scope.
 

@@ -85,7 +85,8 @@ class Connection:
 class SubsystemPorts:
     inputs: dict[str, int | None]
     outputs: dict[str, int | None]
-    loc: Location
+    loc: Location                       # the child file's 'ports' section
+    block_loc: Location | None = None   # where the parent declares the subsystem block
 
 
 @dataclass
@@ -306,6 +307,7 @@ class _Flattener:
                                key_loc(spec, "sample_time", bloc))
         self.flatten(child, resolved, os.path.dirname(resolved), path, child_scope,
                      stack + [os.path.abspath(resolved)])
+        self.ports[path].block_loc = bloc
 
 
 def _parse_ports(root: MarkedDict, top: Location, is_top: bool) -> SubsystemPorts:
@@ -559,11 +561,6 @@ def _uncoercible(cls: type[Block], given: dict[str, Any]) -> ParamError:
             text = repr(value)
             return ParamError(f"parameter '{pname}' has a bad value {text if len(text) < 60 else text[:57] + '...'}")
     return ParamError("a parameter has a value that cannot be converted")
-
-
-def parse_set_value(text: str) -> Any:
-    """A ``--set NAME=VALUE`` value: a number, a list or an expression (kept as text for evaluation)."""
-    return text
 
 
 def _parse_solver(root: MarkedDict, names: dict[str, Any], top: Location) -> dict[str, Any]:

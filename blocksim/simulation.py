@@ -129,6 +129,8 @@ class Simulation:
             try:
                 x0 = np.asarray(node.block.initial_x(bseed), dtype=float).ravel()
                 z0 = np.asarray(node.block.initial_z(bseed), dtype=float).ravel()
+            except ValueError as exc:      # ParamError, WidthError: an initial condition that does not fit
+                raise SimulationError(f"block '{node.path}' ({node.cls.type_name}): {exc}") from None
             finally:
                 node.block.values = saved
             if x0.size != node.block.n_x or z0.size != node.block.n_z:

@@ -73,9 +73,10 @@ class _Gen:
 
     Signals, states, parameters and scratch live in one float64 array ``mem`` at offsets fixed
     at compile time; every view a kernel needs is made once before the step loop. After one
-    length check, LLVM then sees every access as a constant offset from one base pointer: it
-    knows which accesses cannot alias, keeps values in registers, and unrolls the kernels'
-    loops into straight-line code."""
+    length check, LLVM sees every access as a constant offset from one base pointer: it knows
+    which of them cannot alias, forwards values between the blocks of one step, and unrolls the
+    kernels' loops into straight-line code. (State still goes through memory from one step to
+    the next; see benchmarks/README.md.)"""
 
     def __init__(self, layout: Layout):
         L = self.layout = layout

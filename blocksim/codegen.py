@@ -311,33 +311,42 @@ class _Gen:
         L = self.layout
         rates = self.rates
         cols = [j for s in L.log_signals for j in range(*s.sig)]
-        ind = "        "
+        major = self.major("")
+        updates = self.updates("")
+        solver = self.solver("")
+        counters = [line for i, (n, o) in enumerate(rates)
+                    for line in (f"c{i} += 1", f"if c{i} == {n}:", f"    c{i} = 0")]
+
+        def loop(ind: str, logging: bool) -> list[str]:
+            """The step loop, with or without the log writes: without them in its body LLVM
+            keeps the states in registers from step to step (advance() runs about twice as fast)."""
+            log = ["if lc == 0:",
+                   "    log[row, 0] = t",
+                   *[f"    log[row, {c + 1}] = {self.at('sig', j)}" for c, j in enumerate(cols)],
+                   "    row += 1",
+                   "lc += 1",
+                   "if lc == dec:",
+                   "    lc = 0"] if logging else []
+            step = ["k = k0 + i", "t0 = k * dt", "t = t0", *[f"h{i} = c{i} == 0" for i in range(len(rates))],
+                    *major, *log, *updates, *solver, *counters]
+            return [f"{ind}for i in range(n):", *[ind + "    " + line for line in step]]
+
         body = [
             "    row = 0",
             "    lc = k0 % dec",
             "    h = 0.5 * dt",
             *[f"    c{i} = ({'k0' if o == 0 else f'k0 - {o}'}) % {n}" for i, (n, o) in enumerate(rates)],
-            "    # n steps, then the outputs at the final time (so signals always match the state)",
-            "    for i in range(n + 1):",
-            "        k = k0 + i",
-            "        t0 = k * dt",
-            "        t = t0",
-            *[f"        h{i} = c{i} == 0" for i in range(len(rates))],
-            *self.major(ind),
-            "        if i == n:",
-            "            break",
-            "        if log_on:",
-            "            if lc == 0:",
-            "                log[row, 0] = t",
-            *[f"                log[row, {c + 1}] = {self.at('sig', j)}" for c, j in enumerate(cols)],
-            "                row += 1",
-            "            lc += 1",
-            "            if lc == dec:",
-            "                lc = 0",
-            *self.updates(ind),
-            *self.solver(ind),
-            *[line for i, (n, o) in enumerate(rates)
-              for line in (f"        c{i} += 1", f"        if c{i} == {n}:", f"            c{i} = 0")],
+            "    if log_on:",
+            *loop("        ", True),
+            "    else:",
+            *loop("        ", False),
+            # The outputs at the final time, after the loop: a conditional exit in the middle of
+            # the loop body would also keep LLVM from holding the states in registers.
+            "    k = k0 + n",
+            "    t0 = k * dt",
+            "    t = t0",
+            *[f"    h{i} = c{i} == 0" for i in range(len(rates))],
+            *["    " + line for line in major],
             "    return row",
         ]
         chunk = ["@njit(cache=True, nogil=True, error_model='numpy')",

@@ -392,23 +392,7 @@ class Integrator(Block):
         lo = p[5]
         hi = p[6]
         for i in range(n):
-            reset = False
-            if rmode != 0.0:
-                j = i if nr > 1 else 0
-                r = u[n + j]
-                if rmode == 1.0:
-                    reset = z[n + j] <= 0.0 and r > 0.0
-                else:
-                    reset = r != 0.0
-            if reset:
-                v = p[7 + i]
-            elif method == 0.0:
-                v = z[i]
-            elif method == 1.0:
-                v = z[i] + kt * u[i]
-            else:
-                v = z[i] + 0.5 * kt * u[i]
-            yi = min(max(v, lo), hi)
+            yi = y[i]          # the output at this hit, reset and limits applied
             if method == 0.0:
                 s = yi + kt * u[i]
             elif method == 1.0:

@@ -307,12 +307,5 @@ class RateLimiter(Block):
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        up = p[0] * p[3]
-        down = p[1] * p[3]
         for i in range(z.size):
-            d = u[i] - z[i]
-            if d > up:
-                d = up
-            elif d < down:
-                d = down
-            z[i] = z[i] + d
+            z[i] = y[i]        # the previous output is this hit's output

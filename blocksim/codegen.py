@@ -75,8 +75,8 @@ class _Gen:
     at compile time; every view a kernel needs is made once before the step loop. After one
     length check, LLVM sees every access as a constant offset from one base pointer: it knows
     which of them cannot alias, forwards values between the blocks of one step, and unrolls the
-    kernels' loops into straight-line code. (State still goes through memory from one step to
-    the next; see benchmarks/README.md.)"""
+    kernels' loops into straight-line code. Without log writes in the loop it also keeps the
+    states in registers from step to step; with them it does not (see benchmarks/README.md)."""
 
     def __init__(self, layout: Layout):
         L = self.layout = layout

@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if REPO not in sys.path:          # run from anywhere: import blocksim and blocks from this checkout
     sys.path.insert(0, REPO)
@@ -37,6 +39,24 @@ class Contender:
     def rate(self, which: str = "best") -> float:
         """Steps per second from the best (or median) time."""
         return self.steps / (self.best if which == "best" else self.median)
+
+
+def blocksim_contenders(sim, stop: float, n: int, h5: str) -> list[Contender]:
+    """The four ways of running blocksim that every benchmark times: ``run`` with the log in
+    memory, in HDF5 and off, and the raw compiled loop writing ``n`` steps to a buffer."""
+    m = sim.module
+    buf = np.zeros((n + 2, m.N_LOG))
+
+    def raw():
+        sim.reset()
+        return m.chunk(0, n, sim.dt, sim.mem, buf, True, 1)
+
+    return [
+        Contender("blocksim run, log in memory", lambda: sim.run(stop_time=stop, log=None), n),
+        Contender("blocksim run, HDF5 log (gzip)", lambda: sim.run(stop_time=stop, log=h5), n),
+        Contender("blocksim run, no log", lambda: sim.run(stop_time=stop, log=False), n),
+        Contender("blocksim raw chunk (log to buffer)", raw, n),
+    ]
 
 
 def interleave(contenders: list[Contender], reps: int, warmup: int = 1) -> None:

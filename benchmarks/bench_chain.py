@@ -37,7 +37,7 @@ import numpy as np
 import numba
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _bench import Contender, interleave, machine_line, rate_table, ratio_line  # noqa: E402
+from _bench import Contender, blocksim_contenders, interleave, machine_line, rate_table, ratio_line  # noqa: E402
 
 import blocksim  # noqa: E402
 
@@ -326,7 +326,6 @@ def main() -> int:
     t0 = time.perf_counter()
     sim = blocksim.load(DIAGRAM).compile()
     t_compile = time.perf_counter() - t0
-    m = sim.module
     L = sim.layout
     rates = {}
     for node in L.nodes:
@@ -357,17 +356,8 @@ def main() -> int:
     # -- timing ----------------------------------------------------------------------------------
     tmp = tempfile.mkdtemp(prefix="bench_chain_")
     h5 = os.path.join(tmp, "chain.h5")
-    buf = np.zeros((n + 2, m.N_LOG))
-
-    def raw():
-        sim.reset()
-        return m.chunk(0, n, sim.dt, sim.mem, buf, True, 1)
-
     cs = [
-        Contender("blocksim run, log in memory", lambda: sim.run(stop_time=stop, log=None), n),
-        Contender("blocksim run, HDF5 log (gzip)", lambda: sim.run(stop_time=stop, log=h5), n),
-        Contender("blocksim run, no log", lambda: sim.run(stop_time=stop, log=False), n),
-        Contender("blocksim raw chunk (log to buffer)", raw, n),
+        *blocksim_contenders(sim, stop, n, h5),
         Contender("hand-fused numba loop", lambda: fused_hand(n, DT, lg_hand), n),
         Contender("straight-line fused loop", lambda: flat(n, DT, lg_flat), n),
     ]

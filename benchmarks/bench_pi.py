@@ -26,7 +26,7 @@ import numpy as np
 import numba
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _bench import Contender, interleave, machine_line, rate_table, ratio_line  # noqa: E402
+from _bench import Contender, blocksim_contenders, interleave, machine_line, rate_table, ratio_line  # noqa: E402
 
 import blocksim  # noqa: E402
 from blocksim.h5log import read_log  # noqa: E402
@@ -151,18 +151,9 @@ def main() -> int:
     for n_steps in args.steps:
         n = n_steps + 1                      # run(stop_time) computes steps 0..N inclusive
         stop = n_steps * DT
-        buf = np.zeros((n + 2, m.N_LOG))
         lg = np.zeros((n, 3))
-
-        def raw():
-            sim.reset()
-            return m.chunk(0, n, sim.dt, sim.mem, buf, True, 1)
-
         cs = [
-            Contender("blocksim run, log in memory", lambda: sim.run(stop_time=stop, log=None), n),
-            Contender("blocksim run, HDF5 log (gzip)", lambda: sim.run(stop_time=stop, log=h5), n),
-            Contender("blocksim run, no log", lambda: sim.run(stop_time=stop, log=False), n),
-            Contender("blocksim raw chunk (log to buffer)", raw, n),
+            *blocksim_contenders(sim, stop, n, h5),
             Contender("hand-fused numba loop (log to buffer)", lambda: fused(n, DT, lg), n),
             Contender("hand-fused loop, new log array per run", lambda: fused(n, DT, np.empty((n, 3))), n),
         ]

@@ -19,7 +19,7 @@ parameter change rewrites numbers in an array and never recompiles.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
 
 import numpy as np

@@ -302,7 +302,7 @@ class _Gen:
     def prologue(self, body: list[str]) -> list[str]:
         text = "\n".join(body)
         used = {int(i) for i in re.findall(r"\bv(\d+)\b", text)}
-        return [f"    if mem.shape[0] != N_MEM:",
+        return ["    if mem.shape[0] != N_MEM:",
                 "        raise ValueError('the state array does not match the compiled layout')",
                 *(["    base = mem.ctypes.data"] if self.segmented else []),
                 *[f"    {name} = {expr}" for expr, name in self.views.items() if int(name[1:]) in used]]

@@ -15,7 +15,6 @@ import numpy as np
 
 from .block import CONSTANT, CONTINUOUS, INHERITED, Block, In, ParamError, Rate, WidthError
 from .errors import DiagramError, Location
-from .expr import ExpressionError, evaluate
 from .model import BlockSpec, Connection, Endpoint, Model, _resolve
 
 

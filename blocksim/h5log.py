@@ -2,6 +2,7 @@
 flushed after every chunk so that a file is readable after a crash or Ctrl-C."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from typing import Any
@@ -27,7 +28,6 @@ class H5Log:
         attrs["diagram_name"] = model.name
         attrs["diagram_file"] = model.file
         attrs["diagram_text"] = model.text
-        import hashlib
         attrs["diagram_sha256"] = hashlib.sha256(model.text.encode()).hexdigest()
         attrs["structure_sha256"] = model.structure_hash()
         attrs["included_files"] = json.dumps({k: v for k, v in model.texts.items() if v is not model.text})

@@ -18,7 +18,7 @@ from . import registry
 from .block import Block, ParamError, coerce_values
 from .errors import DiagramError, Location
 from .expr import ExpressionError, evaluate
-from .yamlio import MarkedDict, MarkedList, key_loc, load_yaml_file, load_yaml_text, loc_of, value_loc
+from .yamlio import MarkedDict, key_loc, load_yaml_file, load_yaml_text, loc_of, value_loc
 
 FORMAT_VERSIONS = (1,)
 TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
@@ -255,7 +255,7 @@ class _Flattener:
                 self._subsystem(name, path, spec, params, file, base_dir, scope, stack, bloc)
                 continue
             if "file" in spec:
-                raise DiagramError(f"'file' is only for blocks of type 'subsystem'", key_loc(spec, "file", bloc))
+                raise DiagramError("'file' is only for blocks of type 'subsystem'", key_loc(spec, "file", bloc))
             if ":" in type_name and not all(part.strip() for part in type_name.split(":", 1)):
                 raise DiagramError(f"block '{path}': bad block type '{type_name}': write a registered name such as "
                                    "'math.Gain', or 'module.path:ClassName'", value_loc(spec, "type", bloc))

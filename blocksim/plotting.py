@@ -9,7 +9,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
-import numpy as np  # noqa: E402
 
 from .h5log import read_log  # noqa: E402
 

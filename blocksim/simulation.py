@@ -3,7 +3,6 @@ and run in chunks with HDF5 logging, progress and NaN/Inf detection."""
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import sys
 import threading

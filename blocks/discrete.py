@@ -573,6 +573,7 @@ class PID(Block):
     | port | direction | width | feedthrough | description |
     |---|---|---|---|---|
     | e | in | any (n) | yes | error (setpoint - measurement), one controller per element |
+    | reset | in | 1 | yes | only with ``external_reset: level``: states held at zero while > 0.5 |
     | u | out | n | | control signal |
 
     Equations: C(z) = kp + ki·T/(z-1) + kd·N/(1 + N·T/(z-1)), T the sample period (forward
@@ -582,6 +583,8 @@ class PID(Block):
     I(k+1) = I(k) + T·g(k) with g = ki·e for 'none'; for 'clamping' g = 0 when v != u and
     (v - u)·ki·e > 0 (saturated and the error drives further into saturation), else ki·e;
     for 'back-calculation' g = ki·e + kb·(u - v). The filter is stable for N·T < 2.
+    With a level reset, while reset > 0.5: I = F = 0 in the output and I(k+1), F(k+1) computed
+    from zero (the controller restarts from rest when the reset is released).
     """
 
     type_name = "discrete.PID"
@@ -596,6 +599,9 @@ class PID(Block):
                              doc="integrator anti-windup: 'none', 'clamping' or 'back-calculation'"),
         "kb": Param("float", 1.0, unit="1/s", doc="back-calculation gain"),
         "initial": Param("vector", 0.0, doc="initial integrator state, scalar or one per element"),
+        "external_reset": Param("choice", "none", choices=("none", "level"), structural=True,
+                                doc="'level': a 'reset' input; while it is > 0.5 the integrator and filter "
+                                    "states are zero (Simulink's level reset)"),
     }
     inputs = {"e": In(doc="error")}
     outputs = {"u": Out(width="e", doc="control signal")}
@@ -605,6 +611,12 @@ class PID(Block):
     def __init__(self, name, values):
         super().__init__(name, values)
         _limits(values)
+
+    def input_ports(self):
+        ports = {"e": In(doc="error")}
+        if self.values["external_reset"] == "level":
+            ports["reset"] = In(width=1, doc="reset the states while > 0.5")
+        return ports
 
     def configure(self, in_widths):
         w = in_widths.get("e")
@@ -627,9 +639,10 @@ class PID(Block):
         z[:n] = _per_element("initial", self.values["initial"], n, "e")
         return z
 
-    # p = [anti-windup, kp, ki, kd, N, lower, upper, kb, T]; z = [I[n], F[n]]
+    # p = [anti-windup, kp, ki, kd, N, lower, upper, kb, T]; z = [I[n], F[n]]; u = [e[n], (reset)]
     # The derivative and the limits sit behind branches: with kd = 0 or no limit hit they cost
     # nothing on the step's critical path (a PI in a tight loop runs about twice as fast).
+    # With an external reset u has one more element than y (a constant in the schedule).
     @staticmethod
     def output(t, x, z, u, p, y):
         n = y.size
@@ -637,11 +650,14 @@ class PID(Block):
         kd = p[3]
         lo = p[5]
         hi = p[6]
+        live = 1.0
+        if u.size > n and u[n] > 0.5:
+            live = 0.0
         for i in range(n):
             e = u[i]
-            v = kp * e + z[i]
+            v = kp * e + live * z[i]
             if kd != 0.0:
-                v += p[4] * (kd * e - z[n + i])
+                v += p[4] * (kd * e - live * z[n + i])
             if v > hi:
                 v = hi
             elif v < lo:
@@ -650,11 +666,14 @@ class PID(Block):
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        n = u.size
+        n = y.size
         aw = p[0]
         ki = p[2]
         kd = p[3]
         ts = p[8]
+        if u.size > n and u[n] > 0.5:
+            for i in range(2 * n):
+                z[i] = 0.0
         for i in range(n):
             e = u[i]
             g = ki * e

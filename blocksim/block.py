@@ -12,6 +12,11 @@ Kernels are plain Python functions written in the numba subset, given as static 
     ``y`` holds this block's outputs at the hit (read it instead of recomputing them).
 ``derivative(t, x, z, u, p, dx)``
     continuous blocks: write ``dx/dt``.
+``project(t, x, z, u, p, x0)``
+    continuous blocks, optional: after each completed base step, correct the new state ``x``
+    in place (``x0`` is the state at the start of the step, ``t`` the end of the step). This is
+    where a state that must not cross a bound (a diode's current at its zero crossing, an
+    integrator at its limit) is clamped, since a fixed-step solver cannot stop at the crossing.
 
 All arrays are 1-D float64. Parameters arrive packed (see :meth:`Block.pack`) so that a
 parameter change rewrites numbers in an array and never recompiles.
@@ -207,6 +212,7 @@ class Block:
     output: ClassVar[Callable | None] = None
     update: ClassVar[Callable | None] = None
     derivative: ClassVar[Callable | None] = None
+    project: ClassVar[Callable | None] = None
 
     def __init__(self, name: str, values: dict[str, Any]):
         self.name = name

@@ -104,7 +104,7 @@ class _Gen:
         """Roughly how many lines the step loop would have with every kernel pasted inline."""
         total = 0
         for n in self.layout.nodes:
-            for which in ("output", "update", "derivative"):
+            for which in ("output", "update", "derivative", "project"):
                 if getattr(n.cls, which) is None:
                     continue
                 src = self.kernel_source(n, which) if self.mode == "source" else None
@@ -231,6 +231,16 @@ class _Gen:
                 items.append(self.call(n, "derivative", "", self.sl("work", w + a, w + b)))
         return self.place(items, ind)
 
+    def projections(self, ind: str) -> list[str]:
+        """Every ``project`` kernel after the step: the new state corrected in place, with the
+        state at the start of the step (the X0 row of the work area) for reference."""
+        items = []
+        for n in self.layout.nodes:
+            if n.cls.project is not None and n.block.n_x:
+                a, b = n.x_slice
+                items.append(self.call(n, "project", "", self.sl("work", a, b)))
+        return self.place(items, ind)
+
     # -- segments --------------------------------------------------------------------------------
     def place(self, items: list[list[str]], ind: str) -> list[str]:
         """The calls of one phase, inline at ``ind``, or (for a large diagram) split into segment
@@ -278,8 +288,13 @@ class _Gen:
         loop = f"{ind}for j in range({nx_}):"
         i2 = ind + "    "
         method = self.layout.method
+        proj = self.projections(ind)
+        if proj:
+            # the projections see the end of the step
+            proj = [f"{ind}t = t0 + dt", *proj]
         if method == "ode1":
-            return [*self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}"]
+            save = [loop, f"{ind}    {X0} = {X}"] if proj else []
+            return [*save, *self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}", *proj]
         # ode2 (Heun): k1 at t, k2 at t + dt from x0 + dt k1, weights 1/2 1/2
         # ode4 (classical RK4): k1..k4 at t, t + dt/2, t + dt/2, t + dt, weights 1 2 2 1 / 6
         stages, scale = (2, "0.5 * dt") if method == "ode2" else (4, "dt / 6.0")
@@ -297,7 +312,7 @@ class _Gen:
                 f"{i2}ws = {w}",
                 f"{i2}for j in range({nx_}):",
                 f"{i2}    {ACC} += ws * {DX}",
-                loop, f"{ind}    {X} = {X0} + {scale} * {ACC}"]
+                loop, f"{ind}    {X} = {X0} + {scale} * {ACC}", *proj]
 
     def prologue(self, body: list[str]) -> list[str]:
         text = "\n".join(body)

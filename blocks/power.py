@@ -1,0 +1,364 @@
+"""Power-electronics blocks of a single-phase traction rectifier: traction transformer with its
+secondary windings, H-bridge (4-quadrant converter) that turns into a diode bridge when its
+pulses are blocked, sinusoidal PWM, and the DC link with its support capacitor and the
+optional 100 Hz series-resonant filter.
+
+The equations are those of ``shared/crh5-model.md`` section 4 (switching model). Signs: a
+winding current is positive from the grid into the converter; ``u_ab`` is the converter's AC
+terminal voltage; a DC current is positive into the DC link.
+
+The switching model is integrated by the engine's fixed-step solver. The PWM block is
+discrete (sampled at the base step, give it ``sample_time: dt``), so within one base step the
+switching state is constant and the power stage is a smooth ODE: the solver's accuracy is
+that of the step, and a reference solution integrates the same piecewise-smooth equations
+interval by interval.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, WidthError
+from blocksim.registry import register
+
+
+@register
+class Transformer(Block):
+    """Traction transformer: ideal ratio plus, per secondary winding, its leakage inductance
+    and resistance (referred to the secondary); the winding currents are its states.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | u_grid | in | 1 | yes | catenary (primary) voltage, V |
+    | vcb | in | 1 | yes | main breaker closed (> 0.5) or open |
+    | u_ab | in | n | no | converter AC voltage of each winding, V |
+    | diode | in | n | no | 1 where that converter's pulses are blocked (diode bridge) |
+    | e | out | n | | secondary emf of each winding, V |
+    | i | out | n | | winding currents, A (into the converter) |
+    | i_primary | out | 1 | | primary (pantograph) current, A |
+
+    Equations (winding k, ratio r = U_primary / U_secondary):
+    e_k = vcb · u_grid / r;  L_n di_k/dt = e_k − R_n i_k − u_ab,k;  i_primary = Σ_k i_k / r.
+    With the breaker open the secondary is an open circuit: i_k = 0. With its converter's
+    pulses blocked, a current that changes sign within a base step is set to zero at the end of
+    the step (a diode cannot conduct backwards; the H-bridge then holds it at zero while
+    |e_k| ≤ u_dc, so there is no chatter). The number of windings is the width of ``u_ab``.
+    """
+
+    type_name = "power.Transformer"
+    params = {
+        "ratio": Param("float", 25000.0 / 1770.0, min=1e-9, doc="turns ratio primary/secondary (25 kV / 1770 V)"),
+        "ln_h": Param("float", 5.4e-3, unit="H", min=1e-12, doc="leakage inductance per winding, referred to the secondary"),
+        "rn_ohm": Param("float", 0.15, unit="ohm", min=0.0, doc="resistance per winding, referred to the secondary"),
+        "i0_a": Param("vector", 0.0, unit="A", doc="initial winding currents, scalar or one per winding"),
+    }
+    inputs = {
+        "u_grid": In(width=1, doc="catenary voltage, V"),
+        "vcb": In(width=1, doc="breaker closed (> 0.5)"),
+        "u_ab": In(feedthrough=False, doc="converter AC voltages, V"),
+        "diode": In(width="u_ab", feedthrough=False, doc="1 where the pulses are blocked"),
+    }
+    outputs = {
+        "e": Out(width="u_ab", unit="V", doc="secondary emf per winding"),
+        "i": Out(width="u_ab", unit="A", doc="winding currents"),
+        "i_primary": Out(width=1, unit="A", doc="primary current"),
+    }
+    sample_time = CONTINUOUS
+
+    def configure(self, in_widths):
+        out = super().configure(in_widths)
+        w = in_widths.get("u_ab")
+        if w is not None:
+            n0 = np.atleast_1d(self.values["i0_a"]).size
+            if n0 not in (1, w):
+                raise WidthError("u_ab", f"parameter 'i0_a' has {n0} elements but there are {w} windings")
+            self.n_x = w
+        return out
+
+    def initial_x(self, seed):
+        return np.broadcast_to(np.atleast_1d(np.asarray(self.values["i0_a"], dtype=float)), (self.n_x,)).copy()
+
+    def pack(self):
+        v = self.values
+        return np.array([v["ratio"], v["ln_h"], v["rn_ohm"]])
+
+    # u = [u_grid, vcb, u_ab[n], diode[n]]; p = [ratio, L, R]; y = [e[n], i[n], i_primary]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        n = x.size
+        e = 0.0
+        if u[1] > 0.5:
+            e = u[0] / p[0]
+        acc = 0.0
+        for k in range(n):
+            y[k] = e
+            y[n + k] = x[k]
+            acc += x[k]
+        y[2 * n] = acc / p[0]
+
+    @staticmethod
+    def derivative(t, x, z, u, p, dx):
+        n = x.size
+        closed = u[1] > 0.5
+        e = u[0] / p[0]
+        for k in range(n):
+            if closed:
+                dx[k] = (e - p[2] * x[k] - u[2 + k]) / p[1]
+            else:
+                dx[k] = 0.0
+
+    @staticmethod
+    def project(t, x, z, u, p, x0):
+        n = x.size
+        closed = u[1] > 0.5
+        for k in range(n):
+            if not closed:
+                x[k] = 0.0
+            elif u[2 + n + k] > 0.5 and x0[k] * x[k] < 0.0:
+                x[k] = 0.0
+
+
+@register
+class HBridge(Block):
+    """Single-phase H-bridge (4-quadrant converter) with antiparallel diodes, ideal switches.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | gates | in | 2 | yes | upper switch of leg a and of leg b on (> 0.5) |
+    | enable | in | 1 | yes | pulses released (> 0.5); blocked: a diode bridge |
+    | i | in | 1 | yes | AC current into the bridge, A |
+    | e | in | 1 | yes | emf behind the winding, V (sets the voltage while blocked at i = 0) |
+    | udc | in | 1 | yes | DC-link voltage, V |
+    | u_ab | out | 1 | | AC terminal voltage, V |
+    | i_dc | out | 1 | | current into the DC link, A |
+    | diode | out | 1 | | 1 while the pulses are blocked |
+
+    Equations. Pulses released: S = S_a − S_b ∈ {−1, 0, 1}; u_ab = S·u_dc; i_dc = S·i.
+    Pulses blocked (diodes only): i > 0: u_ab = u_dc, i_dc = i; i < 0: u_ab = −u_dc,
+    i_dc = −i; i = 0: u_ab = min(max(e, −u_dc), u_dc), i_dc = 0, so that the winding current
+    stays zero while |e| ≤ u_dc and starts with the sign of e when |e| > u_dc (with the
+    transformer's zero-crossing clamp this gives diode rectification and the precharge of the
+    DC link to the peak of e).
+    """
+
+    type_name = "power.HBridge"
+    params: dict = {}
+    inputs = {
+        "gates": In(width=2, doc="S_a, S_b"),
+        "enable": In(width=1, doc="pulses released"),
+        "i": In(width=1, doc="AC current, A"),
+        "e": In(width=1, doc="winding emf, V"),
+        "udc": In(width=1, doc="DC-link voltage, V"),
+    }
+    outputs = {
+        "u_ab": Out(width=1, unit="V", doc="AC terminal voltage"),
+        "i_dc": Out(width=1, unit="A", doc="DC-side current"),
+        "diode": Out(width=1, doc="pulses blocked"),
+    }
+    sample_time = INHERITED
+
+    # u = [S_a, S_b, enable, i, e, udc]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        udc = u[5]
+        i = u[3]
+        if u[2] > 0.5:
+            s = 0.0
+            if u[0] > 0.5:
+                s += 1.0
+            if u[1] > 0.5:
+                s -= 1.0
+            y[0] = s * udc
+            y[1] = s * i
+            y[2] = 0.0
+        else:
+            if i > 0.0:
+                y[0] = udc
+                y[1] = i
+            elif i < 0.0:
+                y[0] = -udc
+                y[1] = -i
+            else:
+                y[0] = min(max(u[4], -udc), udc)
+                y[1] = 0.0
+            y[2] = 1.0
+
+
+@register
+class AveragedHBridge(Block):
+    """Averaged model of an H-bridge with its PWM: the switching function replaced by the
+    modulating signal (crh5-model.md §4, "averaged model"); no carrier harmonics.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | m | in | 1 | yes | modulating signal, clipped to −1…1 |
+    | enable | in | 1 | yes | pulses released (> 0.5); blocked: a diode bridge |
+    | i | in | 1 | yes | AC current into the bridge, A |
+    | e | in | 1 | yes | emf behind the winding, V |
+    | udc | in | 1 | yes | DC-link voltage, V |
+    | u_ab | out | 1 | | AC terminal voltage, V |
+    | i_dc | out | 1 | | current into the DC link, A |
+    | diode | out | 1 | | 1 while the pulses are blocked |
+
+    Equations: released: u_ab = m·u_dc, i_dc = m·i (m clipped to [−1, 1]); blocked: as
+    ``power.HBridge``. It has the same ports as the PWM and the bridge together (``m`` in place
+    of the gates), so a diagram switches between the two models by swapping one subsystem.
+    """
+
+    type_name = "power.AveragedHBridge"
+    params: dict = {}
+    inputs = {
+        "m": In(width=1, doc="modulating signal"),
+        "enable": In(width=1, doc="pulses released"),
+        "i": In(width=1, doc="AC current, A"),
+        "e": In(width=1, doc="winding emf, V"),
+        "udc": In(width=1, doc="DC-link voltage, V"),
+    }
+    outputs = HBridge.outputs
+    sample_time = INHERITED
+
+    # u = [m, enable, i, e, udc]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        udc = u[4]
+        i = u[2]
+        if u[1] > 0.5:
+            m = min(max(u[0], -1.0), 1.0)
+            y[0] = m * udc
+            y[1] = m * i
+            y[2] = 0.0
+        else:
+            if i > 0.0:
+                y[0] = udc
+                y[1] = i
+            elif i < 0.0:
+                y[0] = -udc
+                y[1] = -i
+            else:
+                y[0] = min(max(u[3], -udc), udc)
+                y[1] = 0.0
+            y[2] = 1.0
+
+
+_PWM_MODES = ("unipolar", "bipolar")
+
+
+@register
+class SPWM(Block):
+    """Sinusoidal PWM of one H-bridge: the modulating signal compared with a triangular carrier.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | m | in | 1 | yes | modulating signal (modulation index times the reference waveform), −1…1 |
+    | gates | out | 2 | | S_a, S_b for ``power.HBridge`` |
+    | carrier | out | 1 | | the carrier c(t) |
+
+    Equations: phase φ = frac(f_c·t + shift/360); triangle c = 1 − 4|φ − 1/2| ∈ [−1, 1]
+    (−1 at φ = 0, +1 at φ = 1/2). Unipolar (3-level): S_a = [m > c], S_b = [−m > c],
+    u_ab ∈ {−u_dc, 0, u_dc}, first carrier group at 2 f_c. Bipolar (2-level): S_a = [m > c],
+    S_b = 1 − S_a, first group at f_c. For N parallel bridges shift the carriers by
+    (k−1)·360/(2N) degrees (unipolar) or (k−1)·360/N (bipolar): two unipolar bridges at 90°
+    cancel the 2 f_c group in the summed current. The block is sampled: give it
+    ``sample_time: dt`` (the base step), so that the switching state is held over each step.
+    """
+
+    type_name = "power.SPWM"
+    params = {
+        "f_carrier_hz": Param("float", 250.0, unit="Hz", min=0.0, doc="carrier frequency"),
+        "shift_deg": Param("float", 0.0, unit="deg", doc="carrier phase shift, degrees of the carrier period"),
+        "mode": Param("choice", "unipolar", choices=_PWM_MODES, structural=True, doc="'unipolar' or 'bipolar'"),
+    }
+    inputs = {"m": In(width=1, doc="modulating signal")}
+    outputs = {"gates": Out(width=2, doc="S_a, S_b"), "carrier": Out(width=1, doc="carrier")}
+    sample_time = INHERITED
+
+    def pack(self):
+        v = self.values
+        return np.array([v["f_carrier_hz"], v["shift_deg"] / 360.0, float(_PWM_MODES.index(v["mode"]))])
+
+    # p = [f_c, shift as a fraction of the period, mode]; y = [S_a, S_b, c]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        ph = p[0] * t + p[1]
+        ph -= math.floor(ph)
+        c = 1.0 - 4.0 * abs(ph - 0.5)
+        m = u[0]
+        sa = 1.0 if m > c else 0.0
+        if p[2] == 0.0:
+            sb = 1.0 if -m > c else 0.0
+        else:
+            sb = 1.0 - sa
+        y[0] = sa
+        y[1] = sb
+        y[2] = c
+
+
+@register
+class DCLink(Block):
+    """DC link: support capacitor and the optional series-resonant (100 Hz) filter branch.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | i_in | in | any | no | currents into the link from the converters (summed), A |
+    | i_load | in | 1 | no | load current drawn from the link, A |
+    | udc | out | 1 | | DC-link voltage, V |
+    | i_filter | out | 1 | | current into the LC branch, A (0 without the filter) |
+    | u_c2 | out | 1 | | voltage of the filter capacitor, V (= udc without the filter) |
+
+    Equations: C_d du_dc/dt = Σ i_in − i_f − i_load; with the filter
+    L_2 di_f/dt = u_dc − u_C2 − R_2 i_f and C_2 du_C2/dt = i_f (resonance 1/(2π√(L_2 C_2)),
+    100.3 Hz with the defaults). ``filter: false`` removes the branch (one state instead of
+    three). Initial u_dc = u_C2 = ``udc0_v``, i_f = 0.
+    """
+
+    type_name = "power.DCLink"
+    params = {
+        "cd_f": Param("float", 6e-3, unit="F", min=1e-12, doc="support capacitance"),
+        "filter": Param("bool", True, structural=True, doc="with the series LC (100 Hz) branch"),
+        "l2_h": Param("float", 0.84e-3, unit="H", min=1e-12, doc="filter inductance"),
+        "c2_f": Param("float", 3e-3, unit="F", min=1e-12, doc="filter capacitance"),
+        "r2_ohm": Param("float", 0.05, unit="ohm", min=0.0, doc="filter resistance"),
+        "udc0_v": Param("float", 0.0, unit="V", doc="initial DC-link voltage"),
+    }
+    inputs = {"i_in": In(feedthrough=False, doc="converter DC currents, A"),
+              "i_load": In(width=1, feedthrough=False, doc="load current, A")}
+    outputs = {"udc": Out(width=1, unit="V", doc="DC-link voltage"),
+               "i_filter": Out(width=1, unit="A", doc="filter current"),
+               "u_c2": Out(width=1, unit="V", doc="filter capacitor voltage")}
+    sample_time = CONTINUOUS
+
+    def __init__(self, name, values):
+        super().__init__(name, values)
+        self.n_x = 3 if values["filter"] else 1
+
+    def initial_x(self, seed):
+        u0 = float(self.values["udc0_v"])
+        return np.array([u0, 0.0, u0]) if self.n_x == 3 else np.array([u0])
+
+    def pack(self):
+        v = self.values
+        return np.array([v["cd_f"], v["l2_h"], v["c2_f"], v["r2_ohm"]])
+
+    # x = [udc, i_f, u_c2] (or [udc]); u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        y[0] = x[0]
+        if x.size == 3:
+            y[1] = x[1]
+            y[2] = x[2]
+        else:
+            y[1] = 0.0
+            y[2] = x[0]
+
+    @staticmethod
+    def derivative(t, x, z, u, p, dx):
+        s = -u[u.size - 1]
+        for k in range(u.size - 1):
+            s += u[k]
+        if x.size == 3:
+            dx[0] = (s - x[1]) / p[0]
+            dx[1] = (x[0] - x[2] - p[3] * x[1]) / p[1]
+            dx[2] = x[1] / p[2]
+        else:
+            dx[0] = s / p[0]

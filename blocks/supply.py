@@ -120,7 +120,7 @@ class NeutralSectionSequencer(Block):
     | hold | out | 1 | | 1 while the controllers must hold (pulses blocked) |
     | state | out | 1 | | 0 run, 1 ramp-down, 2 open, 3 wait for lock, 4 reference ramp, 5 load ramp |
 
-    Sequence for neutral section j (dead on [s_j, e_j)): from s_j − open_lead_s − ramp_down_s
+    Equations (the sequence) for neutral section j (dead on [s_j, e_j)): from s_j − open_lead_s − ramp_down_s
     the power scale falls linearly to 0 at t_open = s_j − open_lead_s; then pulses are blocked
     and the breaker opens; at e_j + close_delay_s the breaker closes; once |eps| < lock_eps
     for lock_time_s the pulses are released, the reference starts at the measured u_dc and

@@ -38,6 +38,9 @@ class H5Log:
         attrs["decimation"] = int(decimation)
         attrs["blocksim_version"] = __version__
         attrs["overrides"] = json.dumps({k: str(v) for k, v in (overrides or {}).items()})
+        attrs["metrics"] = json.dumps(getattr(model, "metrics", {}) or {})
+        scen = getattr(model, "scenario", None)
+        attrs["scenario"] = json.dumps(scen or {})
         attrs["complete"] = False
         chunk_rows = 4096
         self.time = self.file.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8",

@@ -22,7 +22,11 @@ from .yamlio import MarkedDict, key_loc, load_yaml_file, load_yaml_text, loc_of,
 
 FORMAT_VERSIONS = (1,)
 TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
-            "ports", "imports", "seed")
+            "ports", "imports", "seed", "scenario", "metrics")
+SCENARIO_KEYS = ("blocksim_scenario", "name", "description", "stop_time", "parameters", "segments", "metrics",
+                 "seed", "random")
+RANDOM_KINDS = ("uniform", "choice")
+SEGMENT_KEYS = ("name", "start", "end", "disturbance")
 BLOCK_KEYS = ("type", "params", "sample_time", "file", "description")
 SOLVER_KEYS = ("method", "dt", "stop_time")
 LOG_KEYS = ("file", "signals", "decimation")
@@ -106,6 +110,8 @@ class Model:
     subsystems: dict[str, SubsystemPorts]
     top_ports: SubsystemPorts | None
     loc: Location
+    metrics: dict[str, Any] = field(default_factory=dict)     # the 'metrics' section, scenario merged
+    scenario: dict[str, Any] | None = None                    # name, file, description of the scenario
 
     # -- parameters ------------------------------------------------------------------------
     def parameter_names(self) -> list[str]:
@@ -130,18 +136,166 @@ class Model:
 
 
 # ---------------------------------------------------------------------------------------------
-def load_model(path: str, overrides: dict[str, Any] | None = None) -> Model:
+def load_model(path: str, overrides: dict[str, Any] | None = None, scenario: str | None = None,
+               seed: int | None = None) -> Model:
     data, text = load_yaml_file(path)
-    return _build(data, text, path, overrides)
+    return _build(data, text, path, overrides, scenario=scenario, seed=seed)
 
 
 def load_model_text(text: str, name: str = "<string>", base_dir: str = ".",
-                    overrides: dict[str, Any] | None = None) -> Model:
+                    overrides: dict[str, Any] | None = None, scenario: str | None = None,
+                    seed: int | None = None) -> Model:
     data = load_yaml_text(text, name)
-    return _build(data, text, name, overrides, base_dir=base_dir)
+    return _build(data, text, name, overrides, base_dir=base_dir, scenario=scenario, seed=seed)
 
 
-def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, base_dir: str | None = None) -> Model:
+def find_scenario(name: str, diagram_dir: str) -> str:
+    """A scenario given as a path, or by name: ``scenarios/<name>.yaml`` next to the diagram (or
+    one level up, so that ``diagrams/lib`` subsystems and ``diagrams/`` share one folder)."""
+    candidates = [name] if os.path.isabs(name) else [os.path.join(diagram_dir, name), name]
+    if not name.endswith((".yaml", ".yml")):
+        for folder in (diagram_dir, os.path.dirname(diagram_dir)):
+            candidates.append(os.path.join(folder, "scenarios", name + ".yaml"))
+    for c in candidates:
+        if os.path.isfile(c):
+            return c
+    folder = os.path.join(diagram_dir, "scenarios")
+    known = sorted(f[:-5] for f in os.listdir(folder) if f.endswith(".yaml")) if os.path.isdir(folder) else []
+    hint = f" (known: {', '.join(known)})" if known else ""
+    raise DiagramError(f"no scenario '{name}'{hint}", Location(name))
+
+
+def _draw_random(data: MarkedDict, seed: int, stop: Location) -> dict[str, float]:
+    """The scenario's ``random`` section: ``name: {uniform: [lo, hi]}`` or ``name: {choice: [a, b, ...]}``,
+    drawn in order with numpy's default_rng(seed), so that a seed fixes the scenario."""
+    import numpy as np
+    section = _mapping(data.get("random", {}), data, "random", stop)
+    rng = np.random.default_rng(seed)
+    out: dict[str, float] = {}
+    for pname, spec in section.items():
+        sloc = value_loc(section, pname, stop)
+        if not isinstance(pname, str) or not _NAME_RE.match(pname):
+            raise DiagramError(f"random parameter name {pname!r} is not a valid name", key_loc(section, pname, stop))
+        if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in RANDOM_KINDS:
+            raise DiagramError(f"random parameter '{pname}' must be {{uniform: [low, high]}} or "
+                               f"{{choice: [a, b, ...]}}", sloc)
+        kind, args = next(iter(spec.items()))
+        if not isinstance(args, list) or not args or not all(isinstance(a, (int, float)) and not isinstance(a, bool)
+                                                             for a in args) or (kind == "uniform" and len(args) != 2):
+            raise DiagramError(f"random parameter '{pname}': {kind} needs a list of numbers"
+                               f"{' [low, high]' if kind == 'uniform' else ''}", sloc)
+        out[pname] = float(rng.uniform(args[0], args[1]) if kind == "uniform" else args[int(rng.integers(len(args)))])
+    return out
+
+
+def _apply_scenario(root: MarkedDict, file: str, base_dir: str, name: str | None, top: Location,
+                    texts: dict[str, str], seed: int | None = None) -> tuple[dict[str, Any] | None, MarkedDict | None]:
+    """Load the scenario (``name`` or the diagram's ``scenario`` key) and merge its parameters into
+    the diagram's parameter definitions (values keep their location in the scenario file)."""
+    if name is None and "scenario" not in root:
+        return None, None
+    if name is None:
+        name = root["scenario"]
+        if not isinstance(name, str):
+            raise DiagramError("'scenario' must be the path or name of a scenario file", value_loc(root, "scenario", top))
+        path = find_scenario(name, base_dir)
+    else:
+        path = find_scenario(name, base_dir)
+    data, text = load_yaml_file(path)
+    stop = Location(path, 1, 1)
+    if not isinstance(data, dict) or data.get("blocksim_scenario") != 1:
+        raise DiagramError("a scenario file is a mapping that starts with 'blocksim_scenario: 1'", loc_of(data, stop))
+    _check_keys(data, SCENARIO_KEYS, "scenario key", stop)
+    texts[os.path.abspath(path)] = text
+    defs = _mapping(root.get("parameters", {}), root, "parameters", top)
+    if seed is None:
+        seed = data.get("seed", root.get("seed", 0))
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise DiagramError(f"'seed' must be a non-negative integer, got {seed!r}", stop)
+    drawn = _draw_random(data, seed, stop)
+    for pname in drawn:
+        if pname in defs:
+            raise DiagramError(f"random parameter '{pname}' has the name of a diagram parameter",
+                               key_loc(data["random"], pname, stop))
+    merged = MarkedDict({**drawn, **defs})   # drawn values first: the diagram's expressions may use them
+    merged.loc = getattr(defs, "loc", top)
+    merged.key_locs = dict(getattr(defs, "key_locs", {}))
+    merged.value_locs = dict(getattr(defs, "value_locs", {}))
+    for pname in drawn:
+        merged.key_locs[pname] = merged.value_locs[pname] = key_loc(data["random"], pname, stop)
+    params = _mapping(data.get("parameters", {}), data, "parameters", stop)
+    for pname, raw in params.items():
+        if pname not in defs:
+            close = difflib.get_close_matches(str(pname), list(defs), n=3)
+            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            raise DiagramError(f"scenario parameter '{pname}' is not a parameter of diagram "
+                               f"'{root.get('name', file)}'{hint}", key_loc(params, pname, stop))
+        merged[pname] = raw
+        merged.value_locs[pname] = value_loc(params, pname, stop)
+    info: dict[str, Any] = {"name": str(data.get("name") or os.path.splitext(os.path.basename(path))[0]),
+                            "file": path, "description": str(data.get("description", "")), "data": data,
+                            "loc": stop, "seed": int(seed), "random": drawn}
+    return info, merged
+
+
+def _parse_segments(raw: Any, parent: Any, key: str, names: dict[str, Any], top: Location) -> list[dict[str, Any]]:
+    items = _as_list(raw, parent, key, top)
+    out = []
+    for i, item in enumerate(items):
+        iloc = value_loc(raw, i, top) if isinstance(raw, list) else top
+        seg = _mapping(item, raw, i, iloc)
+        _check_keys(seg, SEGMENT_KEYS, "segment key", iloc)
+        if "name" not in seg or "start" not in seg or "end" not in seg:
+            raise DiagramError("a segment needs 'name', 'start' and 'end' (and optionally 'disturbance')", iloc)
+        entry: dict[str, Any] = {"name": str(seg["name"])}
+        for k in ("start", "end", "disturbance"):
+            if k in seg:
+                v = _resolve(seg[k], names, value_loc(seg, k, iloc), f"segment '{k}'")
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise DiagramError(f"segment '{k}' must be a number", value_loc(seg, k, iloc))
+                entry[k] = float(v)
+        if entry["end"] <= entry["start"]:
+            raise DiagramError(f"segment '{entry['name']}' must end after it starts", iloc)
+        out.append(entry)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _parse_metrics(root: MarkedDict, scenario: dict[str, Any] | None, names: dict[str, Any],
+                   top: Location) -> dict[str, Any]:
+    """The diagram's ``metrics`` section (signal names and options for ``blocksim metrics``), with
+    the scenario's ``metrics`` entries and ``segments`` on top. Numbers may be expressions."""
+    out: dict[str, Any] = {}
+    sources = [(root.get("metrics", {}), root, top)]
+    if scenario is not None:
+        sources.append((scenario["data"].get("metrics", {}), scenario["data"], scenario["loc"]))
+    for raw, parent, loc in sources:
+        section = _mapping(raw, parent, "metrics", loc)
+        for key, value in section.items():
+            vloc = value_loc(section, key, loc)
+            if key == "segments":
+                out[key] = _parse_segments(value, section, key, names, vloc)
+            elif isinstance(value, str) and key.endswith(("_v", "_hz", "_s")) or key in ("band", "harmonics",
+                                                                                           "cycles"):
+                out[key] = _resolve(value, names, vloc, f"metrics '{key}'")
+            else:
+                out[key] = _plain(value)
+    if scenario is not None and "segments" in scenario["data"]:
+        data = scenario["data"]
+        out["segments"] = _parse_segments(data["segments"], data, "segments", names,
+                                          value_loc(data, "segments", scenario["loc"]))
+    return out
+
+
+def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, base_dir: str | None = None,
+           scenario: str | None = None, seed: int | None = None) -> Model:
     top = Location(file, 1, 1)
     root = _check_header(data, file)
     for mod in _as_list(root.get("imports", []), root, "imports", top):
@@ -150,9 +304,12 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
         except Exception as exc:   # ImportError, ValueError('Empty module name'), errors inside the module
             raise DiagramError(f"cannot import block module '{mod}': {exc}",
                                value_loc(root, "imports", top)) from None
-    scope = Scope(file=file, definitions=_mapping(root.get("parameters", {}), root, "parameters", top))
-    builder = _Flattener(file)
     texts = {os.path.abspath(file) if os.path.exists(file) else file: text}
+    scen, merged_defs = _apply_scenario(root, file, base_dir or os.path.dirname(os.path.abspath(file)), scenario,
+                                        top, texts, seed)
+    defs = merged_defs if merged_defs is not None else _mapping(root.get("parameters", {}), root, "parameters", top)
+    scope = Scope(file=file, definitions=defs)
+    builder = _Flattener(file)
     builder.texts = texts
     builder.flatten(root, file, base_dir or os.path.dirname(os.path.abspath(file)), "", scope, [os.path.abspath(file)])
     top_ports = builder.ports.pop("", None)
@@ -160,14 +317,31 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
     values_scope = _ScopeEvaluator({})
     top_values = values_scope.values(scope)
     solver = _parse_solver(root, top_values, top)
+    if scen is not None and "stop_time" in scen["data"]:
+        sd = scen["data"]
+        st = _resolve(sd["stop_time"], top_values, value_loc(sd, "stop_time", scen["loc"]), "scenario 'stop_time'")
+        if isinstance(st, bool) or not isinstance(st, (int, float)) or not 0 <= st < math.inf:
+            raise DiagramError(f"scenario 'stop_time' must be a finite number >= 0, got {st!r}",
+                               value_loc(sd, "stop_time", scen["loc"]))
+        solver["stop_time"] = float(st)
     log = _parse_log(root, top_values, top)
+    metrics = _parse_metrics(root, scen, top_values, top)
+    seed_arg = seed
     seed = root.get("seed", 0)
+    if scen is not None and "seed" in scen["data"]:
+        seed = scen["data"]["seed"]
+    if scen is not None:
+        seed = scen["seed"]
+    elif seed_arg is not None:
+        seed = seed_arg
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise DiagramError(f"'seed' must be a non-negative integer, got {seed!r}", value_loc(root, "seed", top))
     model = Model(name=str(root.get("name") or os.path.splitext(os.path.basename(file))[0]), file=file, text=text,
                   texts=texts, solver=solver, log=log, seed=int(seed), scope=scope, blocks=builder.blocks,
                   connections=builder.connections, subsystems=builder.ports, top_ports=top_ports,
-                  loc=top)
+                  loc=top, metrics=metrics,
+                  scenario=None if scen is None else {k: scen[k] for k in ("name", "file", "description", "seed",
+                                                                           "random")})
     _evaluate_blocks(model, overrides or {})   # every parameter error is reported at load time
     return model
 

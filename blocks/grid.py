@@ -1,0 +1,333 @@
+"""Grid-synchronisation blocks: SOGI quadrature-signal generator, single-phase SOGI-PLL and the
+amplitude-invariant Park / inverse-Park transforms.
+
+Sign and angle conventions (those of ``shared/crh5-model.md`` §4 and §5.1): a grid voltage
+v = V cos(φ) gives the SOGI outputs v' = V cos φ and qv' = V sin φ (qv' lags v' by 90°), the
+PLL locks θ̂ to φ, and the Park transform at θ = φ then gives d = V, q = 0.
+
+Discretisation of the SOGI (used alone and inside the PLL). The continuous SOGI
+dx/dt = A x + B v, x = (v', qv'), A = ω[[−k, −1], [1, 0]], B = ω[k, 0]ᵀ, is integrated with the
+trapezoidal (Tustin) rule, the 2x2 implicit system solved in closed form. The outputs at hit k
+are the states x(k) (no direct feedthrough, so a block fed by the loop it synchronises never
+closes an algebraic loop). The trapezoid needs v(k+1), which is not known at hit k; it is
+extrapolated linearly, v(k+1) ≈ 2 v(k) − v(k−1), so the input term is (3 v(k) − v(k−1))/2 and
+v(k−1) is kept as a third state. Compared with the exact Tustin map H(s_w), s_w = (2/T)(z−1)/(z+1),
+this multiplies the response by r(z) = (3 − z⁻¹)/(1 + z); at z = e^{jθ}, θ = ωT:
+r = 1 + θ²/2 − jθ³/4 + O(θ⁴), i.e. a gain error of θ²/2 and a phase error of −θ³/4. Tustin's
+frequency warping adds a phase error of about θ²/(6k) at the centre frequency. At 50 Hz with
+T = 10 µs (θ = 3.1e-3) the gain is off by 5e-6 and the phase by ~1e-6 rad; at T = 100 µs by 5e-4
+and ~1e-4 rad. (Feeding v(k) alone to the trapezoid — x(k+1) = (I − AT/2)⁻¹[(I + AT/2)x(k) + BT v(k)]
+— would instead lag by half a sample, ωT/2: 0.09° at 10 µs, 0.9° at 100 µs, which a PLL turns
+directly into an angle error.)
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from blocksim.block import INHERITED, Block, In, Out, Param, ParamError
+from blocksim.registry import register
+
+from .discrete import _period
+
+_TWO_PI = 2.0 * math.pi
+
+
+@register
+class SOGI(Block):
+    """Second-order generalized integrator (SOGI) quadrature-signal generator at a fixed frequency.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | v | in | any (n) | no | input signal, one SOGI per element |
+    | alpha | out | n | | v', the band-passed input, in phase with v at ω |
+    | beta | out | n | | qv', the low-passed input, lagging v' by 90° at ω |
+
+    Equations (continuous model): dv'/dt = ω[k(v − v') − qv'], dqv'/dt = ω v', i.e.
+    D(s) = v'/v = kωs/(s² + kωs + ω²), Q(s) = qv'/v = kω²/(s² + kωs + ω²); at s = jω, D = 1 and
+    Q = −j. Settling time constant 2/(kω) (4.5 ms at 50 Hz, k = √2).
+    Discrete realisation (T the sample period, a = ωT/2, Δ = 1 + k·a + a², x = (v', qv')):
+    outputs alpha(k) = v'(k), beta(k) = qv'(k) (the states; no feedthrough);
+    ū = (3 v(k) − v(k−1))/2 (the trapezoid's mean input with v(k+1) extrapolated linearly);
+    g1 = 2a[k(ū − v') − qv'], g2 = 2a·v'; v'(k+1) = v' + (g1 − a·g2)/Δ,
+    qv'(k+1) = qv' + (a·g1 + (1 + k·a)·g2)/Δ; v(k−1) ← v(k). All states start at 0.
+    The response is H(s_w)·(3 − z⁻¹)/(1 + z) with s_w = (2/T)(z − 1)/(z + 1): gain error θ²/2 and
+    phase error below θ²/(6k) + θ³/4 at θ = ωT (see the module docstring).
+    """
+
+    type_name = "grid.SOGI"
+    params = {
+        "k": Param("float", math.sqrt(2.0), min=0.0, doc="damping gain (√2: the usual speed/selectivity compromise)"),
+        "omega_rad_s": Param("float", 100.0 * math.pi, min=0.0, unit="rad/s", doc="centre frequency ω"),
+    }
+    inputs = {"v": In(feedthrough=False, doc="input signal")}
+    outputs = {"alpha": Out(width="v", doc="v' (in phase)"), "beta": Out(width="v", doc="qv' (lagging 90°)")}
+    discrete_states = True
+    sample_time = INHERITED
+
+    def configure(self, in_widths):
+        w = in_widths.get("v")
+        if w is not None:
+            self.n_z = 3 * w
+        return {"alpha": w, "beta": w}
+
+    def pack(self):
+        return np.array([float(self.values["k"]), float(self.values["omega_rad_s"]), _period(self)])
+
+    # p = [k, ω, T]; z = [v'[n], qv'[n], v(k−1)[n]]; y = [alpha[n], beta[n]]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        n = y.size // 2
+        for i in range(n):
+            y[i] = z[i]
+            y[n + i] = z[n + i]
+
+    @staticmethod
+    def update(t, x, z, u, p, y):
+        n = u.size
+        k = p[0]
+        a = 0.5 * p[1] * p[2]
+        ka = k * a
+        inv = 1.0 / (1.0 + ka + a * a)
+        for i in range(n):
+            vp = z[i]
+            qv = z[n + i]
+            ubar = 1.5 * u[i] - 0.5 * z[2 * n + i]
+            # increments of the trapezoid, M·(x(k+1) − x(k)) = T·(A x(k) + B ū), M = I − A·T/2
+            # solved by hand: the delta form keeps the rounding of a small step small
+            g1 = 2.0 * a * (k * (ubar - vp) - qv)
+            g2 = 2.0 * a * vp
+            z[i] = vp + (g1 - a * g2) * inv
+            z[n + i] = qv + (a * g1 + (1.0 + ka) * g2) * inv
+            z[2 * n + i] = u[i]
+
+
+@register
+class SOGIPLL(Block):
+    """Single-phase SOGI-PLL: grid angle, frequency and dq components of one voltage.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | v | in | 1 | no | grid voltage, v = V cos φ |
+    | theta | out | 1 | | estimated angle θ̂ in [0, 2π), locks to φ |
+    | omega | out | 1 | | estimated angular frequency ω̂ (rad/s), within the limits |
+    | vd | out | 1 | | v' cos θ̂ + qv' sin θ̂ (= V when locked) |
+    | vq | out | 1 | | −v' sin θ̂ + qv' cos θ̂ (= V sin(φ − θ̂), 0 when locked) |
+    | amplitude | out | 1 | | √(v'² + qv'²), the amplitude V |
+    | eps | out | 1 | | normalised phase error vq/amplitude ≈ φ − θ̂ (0 below min_amplitude_v) |
+
+    Equations (continuous model): a SOGI at the estimated frequency ω̂ gives v', qv' (see
+    grid.SOGI); ε = vq/√(v'² + qv'²); ω̂ = ω0 + kp ε + ki ∫ε dt; θ̂ = ∫ω̂ dt. With ε ≈ φ − θ̂
+    (unit gain, thanks to the normalisation), the small-signal loop is
+    θ̂/φ = ω̂/ω_grid = (kp s + ki)/(s² + kp s + ki): ω_n = √ki, ζ = kp/(2ω_n); the defaults
+    kp = 92, ki = 4232 give ω_n = 65 rad/s, ζ = 0.707 and t_s ≈ 4.6/(ζω_n) = 0.1 s.
+    Discrete realisation at hit k (T the sample period, I the integrator state in rad/s, I(0) = 0,
+    θ̂(0) = theta0_rad wrapped): outputs from the states only (no feedthrough):
+    ε(k) = vq/amplitude if amplitude ≥ min_amplitude_v else 0 (the PLL then free-runs at
+    ω0 + I, its integrator's frequency, e.g. through a railway neutral section; the SOGI
+    amplitude decays with τ = 2/(kω) after the voltage vanishes and the normalised ε of the
+    decaying SOGI pulls ω̂ until the threshold is crossed, so a threshold well above the noise,
+    a sizeable fraction of the nominal amplitude, holds a frequency closer to the grid's);
+    ω_u = ω0 + kp ε(k) + I(k); ω̂(k) = min(max(ω_u, omega_min_rad_s), omega_max_rad_s).
+    Update: the SOGI states advance one step at ω̂(k) (the grid.SOGI update);
+    θ̂(k+1) = (θ̂(k) + T ω̂(k)) mod 2π; I(k+1) = I(k) + T ki ε(k), except that it holds when the
+    frequency is clamped and ε drives further into the limit, (ω_u − ω̂)·ki·ε > 0 (anti-windup).
+    """
+
+    type_name = "grid.SOGIPLL"
+    params = {
+        "k": Param("float", math.sqrt(2.0), min=0.0, doc="SOGI damping gain"),
+        "kp": Param("float", 92.0, unit="1/s", doc="proportional gain on the normalised error (2ζω_n)"),
+        "ki": Param("float", 4232.0, unit="1/s²", doc="integral gain on the normalised error (ω_n²)"),
+        "omega0_rad_s": Param("float", 100.0 * math.pi, unit="rad/s", doc="nominal (feed-forward) frequency ω0"),
+        "omega_min_rad_s": Param("float", 2.0 * math.pi * 40.0, min=0.0, unit="rad/s",
+                                 doc="lower limit of ω̂"),
+        "omega_max_rad_s": Param("float", 2.0 * math.pi * 60.0, min=0.0, unit="rad/s",
+                                 doc="upper limit of ω̂"),
+        "min_amplitude_v": Param("float", 1.0, min=0.0, unit="V",
+                                 doc="below this SOGI amplitude ε = 0 and the PLL free-runs"),
+        "theta0_rad": Param("float", 0.0, unit="rad", doc="initial angle θ̂(0)"),
+    }
+    inputs = {"v": In(width=1, feedthrough=False, doc="grid voltage")}
+    outputs = {
+        "theta": Out(width=1, unit="rad", doc="angle θ̂ in [0, 2π)"),
+        "omega": Out(width=1, unit="rad/s", doc="frequency ω̂"),
+        "vd": Out(width=1, unit="V", doc="d component"),
+        "vq": Out(width=1, unit="V", doc="q component"),
+        "amplitude": Out(width=1, unit="V", doc="√(v'² + qv'²)"),
+        "eps": Out(width=1, doc="normalised phase error"),
+    }
+    discrete_states = True
+    sample_time = INHERITED
+
+    def __init__(self, name, values):
+        super().__init__(name, values)
+        self._check(values)
+        self.n_z = 5
+
+    @staticmethod
+    def _check(values):
+        lo, hi = float(values["omega_min_rad_s"]), float(values["omega_max_rad_s"])
+        if lo > hi:
+            raise ParamError(f"parameter 'omega_min_rad_s' = {lo:g} must not exceed 'omega_max_rad_s' = {hi:g}")
+
+    def pack(self):
+        v = self.values
+        self._check(v)
+        return np.array([v["k"], v["kp"], v["ki"], v["omega0_rad_s"], v["omega_min_rad_s"], v["omega_max_rad_s"],
+                         v["min_amplitude_v"], _period(self)], dtype=float)
+
+    def initial_z(self, seed):
+        th = float(self.values["theta0_rad"]) % _TWO_PI
+        if th >= _TWO_PI:          # a tiny negative angle rounds up to 2π
+            th = 0.0
+        return np.array([0.0, 0.0, 0.0, th, 0.0])
+
+    # p = [k, kp, ki, ω0, ω_min, ω_max, min amplitude, T]
+    # z = [v', qv', v(k−1), θ̂, I]; y = [theta, omega, vd, vq, amplitude, eps]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        vp = z[0]
+        qv = z[1]
+        th = z[3]
+        c = math.cos(th)
+        s = math.sin(th)
+        vd = vp * c + qv * s
+        vq = -vp * s + qv * c
+        amp = math.sqrt(vp * vp + qv * qv)
+        eps = 0.0
+        if amp >= p[6] and amp > 0.0:
+            eps = vq / amp
+        w = p[3] + p[1] * eps + z[4]
+        if w > p[5]:
+            w = p[5]
+        elif w < p[4]:
+            w = p[4]
+        y[0] = th
+        y[1] = w
+        y[2] = vd
+        y[3] = vq
+        y[4] = amp
+        y[5] = eps
+
+    @staticmethod
+    def update(t, x, z, u, p, y):
+        k = p[0]
+        ts = p[7]
+        w = y[1]
+        eps = y[5]
+        # SOGI step at the estimated frequency (same closed-form trapezoid as grid.SOGI)
+        a = 0.5 * w * ts
+        ka = k * a
+        inv = 1.0 / (1.0 + ka + a * a)
+        vp = z[0]
+        qv = z[1]
+        ubar = 1.5 * u[0] - 0.5 * z[2]
+        g1 = 2.0 * a * (k * (ubar - vp) - qv)
+        g2 = 2.0 * a * vp
+        z[0] = vp + (g1 - a * g2) * inv
+        z[1] = qv + (a * g1 + (1.0 + ka) * g2) * inv
+        z[2] = u[0]
+        # angle: forward Euler of ω̂, kept in [0, 2π) so its rounding does not grow with time
+        th = z[3] + ts * w
+        th -= _TWO_PI * math.floor(th / _TWO_PI)
+        if th >= _TWO_PI:
+            th = 0.0
+        z[3] = th
+        # integrator with clamping anti-windup (the unclamped frequency recomputed from the output)
+        g = p[2] * eps
+        wu = p[3] + p[1] * eps + z[4]
+        if (wu - w) * g > 0.0:
+            g = 0.0
+        z[4] += ts * g
+
+
+@register
+class Park(Block):
+    """Amplitude-invariant Park transform, αβ to dq (rotating frame at θ).
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | alpha | in | any (n) | yes | α components |
+    | beta | in | n | yes | β components (lagging α by 90° for a cosine α) |
+    | theta | in | 1 | yes | frame angle (rad), shared by every element |
+    | d | out | n | | d components |
+    | q | out | n | | q components |
+
+    Equations: d = α cos θ + β sin θ, q = −α sin θ + β cos θ. For α = V cos φ, β = V sin φ:
+    d = V cos(φ − θ), q = V sin(φ − θ). Stateless.
+    """
+
+    type_name = "grid.Park"
+    params = {}
+    inputs = {"alpha": In(doc="α components"), "beta": In(width="alpha", doc="β components"),
+              "theta": In(width=1, doc="angle (rad)")}
+    outputs = {"d": Out(width="alpha", doc="d components"), "q": Out(width="alpha", doc="q components")}
+    sample_time = INHERITED
+
+    def configure(self, in_widths):
+        out = super().configure(in_widths)
+        w = in_widths.get("alpha") or in_widths.get("beta")
+        return {"d": w, "q": w} if w is not None else out
+
+    def pack(self):
+        return np.zeros(0)
+
+    # u = [alpha[n], beta[n], theta]; y = [d[n], q[n]]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        n = y.size // 2
+        th = u[2 * n]
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(n):
+            al = u[i]
+            be = u[n + i]
+            y[i] = al * c + be * s
+            y[n + i] = -al * s + be * c
+
+
+@register
+class InversePark(Block):
+    """Inverse amplitude-invariant Park transform, dq to αβ.
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | d | in | any (n) | yes | d components |
+    | q | in | n | yes | q components |
+    | theta | in | 1 | yes | frame angle (rad), shared by every element |
+    | alpha | out | n | | α components |
+    | beta | out | n | | β components |
+
+    Equations: α = d cos θ − q sin θ, β = d sin θ + q cos θ (the inverse of grid.Park).
+    Stateless.
+    """
+
+    type_name = "grid.InversePark"
+    params = {}
+    inputs = {"d": In(doc="d components"), "q": In(width="d", doc="q components"),
+              "theta": In(width=1, doc="angle (rad)")}
+    outputs = {"alpha": Out(width="d", doc="α components"), "beta": Out(width="d", doc="β components")}
+    sample_time = INHERITED
+
+    def configure(self, in_widths):
+        out = super().configure(in_widths)
+        w = in_widths.get("d") or in_widths.get("q")
+        return {"alpha": w, "beta": w} if w is not None else out
+
+    def pack(self):
+        return np.zeros(0)
+
+    # u = [d[n], q[n], theta]; y = [alpha[n], beta[n]]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        n = y.size // 2
+        th = u[2 * n]
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(n):
+            d = u[i]
+            q = u[n + i]
+            y[i] = d * c - q * s
+            y[n + i] = d * s + q * c

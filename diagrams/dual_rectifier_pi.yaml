@@ -1,0 +1,139 @@
+# CRH5 traction power unit: catenary, traction transformer with two secondary windings, two
+# 4-quadrant converters (unipolar SPWM at 250 Hz, carriers 90 degrees apart) on one 3600 V DC
+# link with the 100 Hz series filter, the train as the load, a SOGI-PLL, a neutral-section
+# sequencer, and classical dq-decoupled PI control (one shared voltage loop, one pair of
+# current loops per converter). Parameters: shared/crh5-model.md §2; scenario files in
+# scenarios/ set the track, speed, grid voltage and neutral sections (blocksim run --scenario NAME).
+blocksim: 1
+name: dual_rectifier_pi
+description: CRH5 dual rectifier under PI dq-decoupling control
+scenario: scenarios/stable_flat.yaml
+solver: {method: ode4, dt: 1.0e-5, stop_time: 3.0}
+parameters:
+  dt_s: 1.0e-5              # base step (the PWM is sampled at it)
+  ts_ctrl_s: 1.0e-4         # controller sample period (10 kHz)
+  # catenary
+  grid_times_s: [0.0]
+  grid_kv: [27.5]
+  dead_start_s: []          # neutral sections: dead catenary on [start, end)
+  dead_end_s: []
+  # track and train
+  speed_times_s: [0.0]
+  speed_kmh: [200.0]
+  grade_times_s: [0.0]
+  grade_permille: [0.0]
+  v0_kmh: 200.0
+  p_rate_w_s: 2.0e6         # rate limit of the DC-link power demand (traction control ramps)
+  p_aux_w: 50.0e3           # auxiliary load of the power unit, always on (it drains the link in a neutral section)
+  use_power_table: 0        # 1: the load follows power_table_kw instead of the train model
+  table_times_s: [0.0, 1.0]
+  table_kw: [0.0, 0.0]
+  # plant
+  ratio: 25000 / 1770
+  ln_h: 5.4e-3
+  rn_ohm: 0.15
+  cd_f: 6.0e-3
+  filter_on: true
+  udc0_v: 3600
+  # control
+  udc_ref_v: 3600
+  ln_ctrl_h: 5.4e-3         # the controller's value of L_n (model mismatch: change ln_h only)
+  kp_v: 0.54
+  ki_v: 8.5
+  kp_i: 1.8
+  ki_i: 50
+  id_max_a: 533
+blocks:
+  cat:    {type: supply.Catenary, params: {times_s: grid_times_s, kv_rms: grid_kv,
+                                           dead_start_s: dead_start_s, dead_end_s: dead_end_s}}
+  seq:    {type: supply.NeutralSectionSequencer, params: {dead_start_s: dead_start_s, dead_end_s: dead_end_s,
+                                                          udc_ref_v: udc_ref_v}, sample_time: ts_ctrl_s}
+  xf:     {type: power.Transformer, params: {ratio: ratio, ln_h: ln_h, rn_ohm: rn_ohm}}
+  e_split: {type: routing.Demux, params: {n_outputs: 2}}
+  i_split: {type: routing.Demux, params: {n_outputs: 2}}
+  pll:    {type: grid.SOGIPLL, sample_time: ts_ctrl_s}
+  vloop:  {type: subsystem, file: lib/voltage_loop.yaml,
+           params: {kp_a_v: kp_v, ki_a_vs: ki_v, n_bridges: 2, id_max_a: id_max_a, ts_s: ts_ctrl_s}}
+  ca:     {type: subsystem, file: lib/dq_current_loop.yaml,
+           params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
+  cb:     {type: subsystem, file: lib/dq_current_loop.yaml,
+           params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
+  ba:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 0, dt_s: dt_s}}
+  bb:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 90, dt_s: dt_s}}
+  u_ab:   {type: routing.Mux, params: {n_inputs: 2}}
+  diode:  {type: routing.Mux, params: {n_inputs: 2}}
+  i_dc:   {type: routing.Mux, params: {n_inputs: 2}}
+  dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v}}
+  speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}}
+  grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}}
+  train:  {type: traction.TrainModel, params: {v0_kmh: v0_kmh}}
+  table:  {type: sources.PiecewiseLinear, params: {times: table_times_s, values: table_kw}}
+  kw:     {type: math.Gain, params: {k: 1000 * use_power_table}}
+  train_w: {type: math.Gain, params: {k: 1 - use_power_table}}
+  one:    {type: sources.Constant, params: {value: 1}}
+  aux:    {type: sources.Constant, params: {value: p_aux_w}}
+  p_sum:  {type: math.Sum, params: {signs: "++"}}
+  p_ramp: {type: math.RateLimiter, params: {rising_per_s: p_rate_w_s, falling_per_s: -p_rate_w_s},
+           sample_time: ts_ctrl_s}
+  p_seq:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
+  p_load: {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
+  load:   {type: traction.ConstantPowerLoad}
+connections:
+  - cat.u -> xf.u_grid
+  - seq.vcb -> xf.vcb
+  - u_ab.y -> xf.u_ab
+  - diode.y -> xf.diode
+  - xf.e -> e_split.u
+  - xf.i -> i_split.u
+  - e_split.y1 -> [pll.v, ba.e]
+  - e_split.y2 -> bb.e
+  - dc.udc -> [seq.udc, vloop.udc, ca.udc, cb.udc, ba.udc, bb.udc, load.udc]
+  - pll.eps -> seq.eps
+  - seq.udc_ref_v -> vloop.udc_ref
+  - seq.hold -> [vloop.hold, ca.hold, cb.hold]
+  - p_load.y -> [vloop.p_load, load.p_w]
+  - pll.vd -> [vloop.ed, ca.ed, cb.ed]
+  - pll.vq -> [ca.eq, cb.eq]
+  - pll.theta -> [ca.theta, cb.theta]
+  - vloop.id_ref -> [ca.id_ref, cb.id_ref]
+  - i_split.y1 -> [ca.i, ba.i]
+  - i_split.y2 -> [cb.i, bb.i]
+  - ca.m -> ba.m
+  - cb.m -> bb.m
+  - seq.pulses -> [ba.enable, bb.enable]
+  - ba.u_ab -> u_ab.u1
+  - bb.u_ab -> u_ab.u2
+  - ba.diode -> diode.u1
+  - bb.diode -> diode.u2
+  - ba.i_dc -> i_dc.u1
+  - bb.i_dc -> i_dc.u2
+  - i_dc.y -> dc.i_in
+  - load.i -> dc.i_load
+  - speed.y -> train.speed_ref_kmh
+  - grade.y -> train.gradient_permille
+  # The sequencer scales the DC-link power after the ramp limiter, so that the load is zero when
+  # the breaker opens; the train model itself sees full power (its speed change during a
+  # sub-second neutral section is negligible).
+  - one.y -> train.power_scale
+  - p_ramp.y -> p_seq.u1
+  - seq.power_scale -> p_seq.u2
+  - p_seq.y -> p_load.u1
+  - aux.y -> p_load.u2
+  - cat.u_rms_kv -> train.line_kv
+  - table.y -> kw.u
+  - train.p_dc_w -> train_w.u
+  - kw.y -> p_sum.u1
+  - train_w.y -> p_sum.u2
+  - p_sum.y -> p_ramp.u
+log:
+  file: runs/{name}.h5
+  decimation: 5
+  signals: [cat.u, cat.u_rms_kv, xf.i_primary, xf.i, dc.udc, seq.udc_ref_v, seq.state, ca.id, ca.iq, cb.id,
+            cb.iq, vloop.id_ref, pll.omega, p_load.y, train.speed_kmh]
+metrics:
+  udc: dc.udc
+  udc_ref_v: udc_ref_v
+  currents: {primary: xf.i_primary, winding 1: "xf.i[0]", winding 2: "xf.i[1]"}
+  power_factor: {voltage: cat.u, current: xf.i_primary}
+  grid_voltage: cat.u
+  iq: [ca.iq, cb.iq]

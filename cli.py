@@ -1,4 +1,4 @@
-"""The ``blocksim`` command: run, check, blocks, plot, graph and golden.
+"""The ``blocksim`` command: run, check, blocks, plot, graph, golden and metrics.
 
 A mistake in a diagram prints ``FILE:LINE:COL: error: ...`` and exits 2 (no traceback);
 a run stopped by Ctrl-C or SIGTERM keeps every flushed chunk in its HDF5 file and exits 130.
@@ -28,10 +28,10 @@ def _overrides(items: Sequence[str] | None) -> dict[str, str]:
     return out
 
 
-def _load(path: str, sets: Sequence[str] | None):
+def _load(path: str, sets: Sequence[str] | None, scenario: str | None = None, seed: int | None = None):
     import blocksim
     overrides = _overrides(sets)
-    model = blocksim.load(path, overrides)
+    model = blocksim.load(path, overrides, scenario=scenario, seed=seed)
     return model, overrides
 
 
@@ -39,11 +39,12 @@ def _log_path(model, out: str | None) -> str:
     if out:
         return out
     template = model.log.get("file") or "runs/{name}.h5"
-    return template.format(name=model.name)
+    scenario = model.scenario["name"] if model.scenario else "default"
+    return template.format(name=model.name, scenario=scenario)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    model, overrides = _load(args.diagram, args.set)
+    model, overrides = _load(args.diagram, args.set, args.scenario, args.seed)
     t0 = time.perf_counter()
     sim = model.compile(overrides)
     compile_s = time.perf_counter() - t0
@@ -55,12 +56,46 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"{result.wall_s:.3f} s ({result.steps / max(result.wall_s, 1e-12):.3g} steps/s, {rtf:.3g}x real time; "
           f"compile {compile_s:.2f} s)")
     print(f"log: {path}  ({len(sim.layout.log_signals)} signals, seed {sim.seed})")
+    report_metrics(path)
+    return 0
+
+
+def report_metrics(path: str) -> None:
+    """After a run: print the metrics table (per segment and the whole run) when the log has a
+    ``metrics`` attribute. A metric that cannot be computed prints one warning line on stderr; the
+    log and the run's exit status are unaffected."""
+    from blocksim.metrics import MetricsError, compute, format_table, has_metrics
+    try:
+        if not has_metrics(path):
+            return
+        print(format_table(compute(path, segments=True)))
+    except MetricsError as exc:
+        print(f"{path}: warning: no metrics: {exc}", file=sys.stderr)
+    except Exception as exc:   # noqa: BLE001 - a metrics bug must not turn a finished run into a failure
+        print(f"{path}: warning: metrics failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    import json
+    from blocksim.metrics import MetricsError, compute, format_table, to_jsonable
+    if not os.path.exists(args.h5):
+        print(f"{args.h5}: error: no such file", file=sys.stderr)
+        return EXIT_DIAGRAM
+    try:
+        rows = compute(args.h5, segments=args.segments)
+    except MetricsError as exc:
+        print(f"{args.h5}: error: {exc}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    except OSError as exc:
+        print(f"{args.h5}: error: cannot read the log: {exc}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    print(json.dumps(to_jsonable(rows), indent=1) if args.json else format_table(rows))
     return 0
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     from blocksim.compiler import build_layout
-    model, overrides = _load(args.diagram, args.set)
+    model, overrides = _load(args.diagram, args.set, args.scenario)
     layout = build_layout(model, overrides)
     print(f"{model.file}: diagram '{model.name}' is valid: {len(layout.nodes)} blocks, solver "
           f"{layout.method}, dt = {layout.dt:g} s, stop_time = {model.solver['stop_time']:g} s")
@@ -90,14 +125,24 @@ def cmd_blocks(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from blocksim.plotting import plot_signals
+    from blocksim.metrics import MetricsError
+    from blocksim.plotting import plot_preset, plot_signals
     if not os.path.exists(args.h5):
         print(f"{args.h5}: error: no such file", file=sys.stderr)
         return EXIT_DIAGRAM
+    if bool(args.signals) == bool(args.preset):
+        print(f"{args.h5}: error: give either signals or --preset", file=sys.stderr)
+        return EXIT_DIAGRAM
     try:
-        plot_signals(args.h5, args.signals, args.output)
+        if args.preset:
+            plot_preset(args.h5, args.preset, args.output, start=args.start, end=args.end)
+        else:
+            plot_signals(args.h5, args.signals, args.output, start=args.start, end=args.end)
     except KeyError as exc:
         print(f"{args.h5}: error: {exc.args[0]}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    except MetricsError as exc:
+        print(f"{args.h5}: error: {exc}", file=sys.stderr)
         return EXIT_DIAGRAM
     print(f"wrote {args.output}")
     return 0
@@ -106,7 +151,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_graph(args: argparse.Namespace) -> int:
     from blocksim.compiler import build_layout
     from blocksim.plotting import draw_graph
-    model, overrides = _load(args.diagram, args.set)
+    model, overrides = _load(args.diagram, args.set, args.scenario)
     if not args.output.endswith((".svg", ".png", ".dot")):
         print(f"{args.output}: error: the output must end in .svg, .png or .dot", file=sys.stderr)
         return EXIT_DIAGRAM
@@ -117,7 +162,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 def cmd_golden(args: argparse.Namespace) -> int:
     from blocksim import golden
-    model, overrides = _load(args.diagram, args.set)
+    model, overrides = _load(args.diagram, args.set, args.scenario)
     sim = model.compile(overrides)
     if args.action == "record":
         golden.record(sim, args.golden, rtol=args.rtol, atol=args.atol, stop_time=args.stop_time)
@@ -143,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     def add_set(p):
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="override a diagram parameter (NAME) or a block parameter (block.param); repeatable")
+        p.add_argument("--scenario", metavar="NAME",
+                       help="scenario file, or its name under the diagram's scenarios/ folder (default: the "
+                            "diagram's 'scenario' key)")
 
     p = sub.add_parser("run", help="simulate a diagram and log to HDF5")
     p.add_argument("diagram")
@@ -163,11 +211,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the block reference as Markdown (default docs/blocks.md)")
     p.set_defaults(func=cmd_blocks)
 
-    p = sub.add_parser("plot", help="plot logged signals to PNG")
+    p = sub.add_parser("plot", help="plot logged signals (or a preset figure) to PNG")
     p.add_argument("h5")
-    p.add_argument("signals", nargs="+", metavar="SIGNAL", help="block.port or sub/block.port")
+    p.add_argument("signals", nargs="*", metavar="SIGNAL", help="block.port or sub/block.port")
     p.add_argument("-o", "--output", required=True, help="PNG path")
+    p.add_argument("--preset", choices=["grid", "iq"],
+                   help="grid: grid voltage, primary current and u_dc with its band; iq: the q-axis currents "
+                        "(signals named by the log's metrics attribute)")
+    p.add_argument("--start", type=float, help="first time to plot [s]")
+    p.add_argument("--end", type=float, help="last time to plot [s]")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("metrics", help="DC-link overshoot, settling time and ripple, THD and power factor of a "
+                                       "log with a metrics attribute")
+    p.add_argument("h5")
+    p.add_argument("--segments", action="store_true",
+                   help="one column per segment of the scenario, then the whole run (default: the whole run)")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
+    p.set_defaults(func=cmd_metrics)
 
     p = sub.add_parser("graph", help="draw the diagram (rates coloured) to SVG, PNG or DOT")
     p.add_argument("diagram")

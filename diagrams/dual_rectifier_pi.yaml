@@ -126,7 +126,7 @@ connections:
   - train_w.y -> p_sum.u2
   - p_sum.y -> p_ramp.u
 log:
-  file: runs/{name}.h5
+  file: runs/{name}-{scenario}.h5
   decimation: 5
   signals: [cat.u, cat.u_rms_kv, xf.i_primary, xf.i, dc.udc, seq.udc_ref_v, seq.state, ca.id, ca.iq, cb.id,
             cb.iq, vloop.id_ref, pll.omega, p_load.y, train.speed_kmh]

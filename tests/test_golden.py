@@ -16,15 +16,16 @@ HERE = os.path.dirname(__file__)
 DIAGRAMS = os.path.join(HERE, "diagrams")
 GOLDEN = os.path.join(HERE, "golden")
 NAMES = ["rc_step", "msd", "pi_loop", "multirate"]
+SHIPPED = {"dual_rectifier_pi": os.path.join(os.path.dirname(HERE), "diagrams", "dual_rectifier_pi.yaml")}
 
 
 def _golden(name):
     return read_log(os.path.join(GOLDEN, f"{name}.h5"))
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", NAMES + list(SHIPPED))
 def test_fresh_run_matches_golden(name):
-    sim = blocksim.load(os.path.join(DIAGRAMS, f"{name}.yaml")).compile()
+    sim = blocksim.load(SHIPPED.get(name, os.path.join(DIAGRAMS, f"{name}.yaml"))).compile()
     rows = golden.compare(sim, os.path.join(GOLDEN, f"{name}.h5"))
     assert rows and all(r.ok for r in rows), golden.format_report(rows)
 
@@ -74,3 +75,20 @@ def test_multirate_golden_sample_by_sample():
     count = k // 5 + 1                           # the 5 ms accumulator counts its hits: 1, 2, 3, ...
     np.testing.assert_array_equal(sig["acc/y"], count.astype(float))
     np.testing.assert_array_equal(sig["fast/y"], 3.0 * count)
+
+
+def test_dual_rectifier_golden_against_circuit_laws():
+    """The first 0.2 s of the shipped PI diagram (start-up: PLL lock, pulse release, load ramp):
+    the primary current is the sum of the winding currents over the turns ratio (Kirchhoff), the
+    DC link stays within +-2 % of 3600 V, and the winding currents of the two interleaved
+    converters carry the same fundamental."""
+    t, sig, attrs = _golden("dual_rectifier_pi")
+    assert attrs["stop_time"] == 0.2 and attrs["dt"] == 1e-5
+    i = sig["xf/i"]
+    np.testing.assert_allclose(sig["xf/i_primary"], (i[:, 0] + i[:, 1]) / (25000 / 1770), rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(sig["dc/udc"] - 3600.0)) < 0.02 * 3600.0
+    w = 100 * np.pi
+    ss = t >= 0.1
+    basis = np.column_stack([np.cos(w * t[ss]), np.sin(w * t[ss])])
+    amp = [np.hypot(*np.linalg.lstsq(basis, i[ss, k], rcond=None)[0]) for k in range(2)]
+    assert amp[0] == pytest.approx(amp[1], rel=0.02)

@@ -110,6 +110,7 @@ class SOGIPLL(Block):
     | port | direction | width | feedthrough | description |
     |---|---|---|---|---|
     | v | in | 1 | no | grid voltage, v = V cos φ |
+    | hold | in | 1 | yes | only with ``external_hold: level``: ε = 0 while > 0.5 (free-run) |
     | theta | out | 1 | | estimated angle θ̂ in [0, 2π), locks to φ |
     | omega | out | 1 | | estimated angular frequency ω̂ (rad/s), within the limits |
     | vd | out | 1 | | v' cos θ̂ + qv' sin θ̂ (= V when locked) |
@@ -148,8 +149,17 @@ class SOGIPLL(Block):
         "min_amplitude_v": Param("float", 1.0, min=0.0, unit="V",
                                  doc="below this SOGI amplitude ε = 0 and the PLL free-runs"),
         "theta0_rad": Param("float", 0.0, unit="rad", doc="initial angle θ̂(0)"),
+        "external_hold": Param("choice", "none", choices=("none", "level"), structural=True,
+                               doc="'level': a 'hold' input; while it is > 0.5, ε = 0 and the integrator holds "
+                                   "(the PLL free-runs at its last frequency, e.g. with the breaker open)"),
     }
     inputs = {"v": In(width=1, feedthrough=False, doc="grid voltage")}
+
+    def input_ports(self):
+        ports = {"v": In(width=1, feedthrough=False, doc="grid voltage")}
+        if self.values["external_hold"] == "level":
+            ports["hold"] = In(width=1, doc="free-run while > 0.5")
+        return ports
     outputs = {
         "theta": Out(width=1, unit="rad", doc="angle θ̂ in [0, 2π)"),
         "omega": Out(width=1, unit="rad/s", doc="frequency ω̂"),
@@ -197,7 +207,8 @@ class SOGIPLL(Block):
         vq = -vp * s + qv * c
         amp = math.sqrt(vp * vp + qv * qv)
         eps = 0.0
-        if amp >= p[6] and amp > 0.0:
+        held = u.size > 1 and u[1] > 0.5
+        if amp >= p[6] and amp > 0.0 and not held:
             eps = vq / amp
         w = p[3] + p[1] * eps + z[4]
         if w > p[5]:

@@ -306,7 +306,9 @@ class DCLink(Block):
     | i_filter | out | 1 | | current into the LC branch, A (0 without the filter) |
     | u_c2 | out | 1 | | voltage of the filter capacitor, V (= udc without the filter) |
 
-    Equations: C_d du_dc/dt = Σ i_in − i_f − i_load; with the filter
+    Equations: C_d du_dc/dt = Σ i_in − i_f − i_load − i_ch, where the braking chopper
+    draws i_ch = u_dc/R_ch while u_dc > chopper_on_v (CRH5's CHF1/CHF2 dissipate braking energy
+    in a rheostat; off with the default infinite threshold); with the filter
     L_2 di_f/dt = u_dc − u_C2 − R_2 i_f and C_2 du_C2/dt = i_f (resonance 1/(2π√(L_2 C_2)),
     100.3 Hz with the defaults). ``filter: false`` removes the branch (one state instead of
     three). Initial u_dc = u_C2 = ``udc0_v``, i_f = 0.
@@ -320,6 +322,8 @@ class DCLink(Block):
         "c2_f": Param("float", 3e-3, unit="F", min=1e-12, doc="filter capacitance"),
         "r2_ohm": Param("float", 0.05, unit="ohm", min=0.0, doc="filter resistance"),
         "udc0_v": Param("float", 0.0, unit="V", doc="initial DC-link voltage"),
+        "chopper_on_v": Param("float", math.inf, unit="V", doc="braking chopper conducts above this voltage"),
+        "chopper_r_ohm": Param("float", 4.0, unit="ohm", min=1e-6, doc="braking chopper resistance"),
     }
     inputs = {"i_in": In(feedthrough=False, doc="converter DC currents, A"),
               "i_load": In(width=1, feedthrough=False, doc="load current, A")}
@@ -338,9 +342,9 @@ class DCLink(Block):
 
     def pack(self):
         v = self.values
-        return np.array([v["cd_f"], v["l2_h"], v["c2_f"], v["r2_ohm"]])
+        return np.array([v["cd_f"], v["l2_h"], v["c2_f"], v["r2_ohm"], v["chopper_on_v"], v["chopper_r_ohm"]])
 
-    # x = [udc, i_f, u_c2] (or [udc]); u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2]
+    # x = [udc, i_f, u_c2] (or [udc]); u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2, U_ch, R_ch]
     @staticmethod
     def output(t, x, z, u, p, y):
         y[0] = x[0]
@@ -356,6 +360,8 @@ class DCLink(Block):
         s = -u[u.size - 1]
         for k in range(u.size - 1):
             s += u[k]
+        if x[0] > p[4]:
+            s -= x[0] / p[5]
         if x.size == 3:
             dx[0] = (s - x[1]) / p[0]
             dx[1] = (x[0] - x[2] - p[3] * x[1]) / p[1]

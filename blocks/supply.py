@@ -119,6 +119,7 @@ class NeutralSectionSequencer(Block):
     | udc_ref_v | out | 1 | | DC-link voltage reference, V |
     | hold | out | 1 | | 1 while the controllers must hold (pulses blocked) |
     | state | out | 1 | | 0 run, 1 ramp-down, 2 open, 3 wait for lock, 4 reference ramp, 5 load ramp |
+    | open | out | 1 | | 1 while the breaker is open (to hold the PLL) |
 
     Equations (the sequence) for neutral section j (dead on [s_j, e_j)): from s_j − open_lead_s − ramp_down_s
     the power scale falls linearly to 0 at t_open = s_j − open_lead_s; then pulses are blocked
@@ -148,7 +149,8 @@ class NeutralSectionSequencer(Block):
     inputs = {"udc": In(width=1, feedthrough=False, doc="DC-link voltage, V"),
               "eps": In(width=1, feedthrough=False, doc="PLL phase error")}
     outputs = {"vcb": Out(width=1), "pulses": Out(width=1), "power_scale": Out(width=1),
-               "udc_ref_v": Out(width=1, unit="V"), "hold": Out(width=1), "state": Out(width=1)}
+               "udc_ref_v": Out(width=1, unit="V"), "hold": Out(width=1), "state": Out(width=1),
+               "open": Out(width=1)}
     discrete_states = True
     sample_time = INHERITED
 
@@ -183,6 +185,7 @@ class NeutralSectionSequencer(Block):
         y[3] = z[3]
         y[4] = 1.0 if blocked else 0.0
         y[5] = s
+        y[6] = 1.0 - y[0]
 
     # p = [ref, ramp_down, open_lead, close_delay, lock_eps, lock_time, ramp_rate, load_ramp, Ts, q,
     #      start[q], end[q]]

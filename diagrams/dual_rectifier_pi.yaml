@@ -35,6 +35,8 @@ parameters:
   cd_f: 6.0e-3
   filter_on: true
   udc0_v: 3600
+  chopper_on_v: 4000        # braking chopper (CHF) threshold
+  udc_min_load_v: 2800      # below this the traction inverter derates: its power falls with the voltage
   # control
   udc_ref_v: 3600
   ln_ctrl_h: 5.4e-3         # the controller's value of L_n (model mismatch: change ln_h only)
@@ -51,7 +53,7 @@ blocks:
   xf:     {type: power.Transformer, params: {ratio: ratio, ln_h: ln_h, rn_ohm: rn_ohm}}
   e_split: {type: routing.Demux, params: {n_outputs: 2}}
   i_split: {type: routing.Demux, params: {n_outputs: 2}}
-  pll:    {type: grid.SOGIPLL, sample_time: ts_ctrl_s}
+  pll:    {type: grid.SOGIPLL, params: {external_hold: level}, sample_time: ts_ctrl_s}
   vloop:  {type: subsystem, file: lib/voltage_loop.yaml,
            params: {kp_a_v: kp_v, ki_a_vs: ki_v, n_bridges: 2, id_max_a: id_max_a, ts_s: ts_ctrl_s}}
   ca:     {type: subsystem, file: lib/dq_current_loop.yaml,
@@ -63,7 +65,7 @@ blocks:
   u_ab:   {type: routing.Mux, params: {n_inputs: 2}}
   diode:  {type: routing.Mux, params: {n_inputs: 2}}
   i_dc:   {type: routing.Mux, params: {n_inputs: 2}}
-  dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v}}
+  dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v, chopper_on_v: chopper_on_v}}
   speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}}
   grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}}
   train:  {type: traction.TrainModel, params: {v0_kmh: v0_kmh}}
@@ -77,7 +79,7 @@ blocks:
            sample_time: ts_ctrl_s}
   p_seq:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
   p_load: {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
-  load:   {type: traction.ConstantPowerLoad}
+  load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
 connections:
   - cat.u -> xf.u_grid
   - seq.vcb -> xf.vcb
@@ -89,6 +91,7 @@ connections:
   - e_split.y2 -> bb.e
   - dc.udc -> [seq.udc, vloop.udc, ca.udc, cb.udc, ba.udc, bb.udc, load.udc]
   - pll.eps -> seq.eps
+  - seq.open -> pll.hold
   - seq.udc_ref_v -> vloop.udc_ref
   - seq.hold -> [vloop.hold, ca.hold, cb.hold]
   - p_load.y -> [vloop.p_load, load.p_w]

@@ -16,7 +16,7 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = ["stable_flat", "grade_change", "ns_flat", "ns_uphill", "ns_downhill", "all_situation",
-             "grid_voltage", "extreme_load", "power_table", "mismatch_plus", "mismatch_minus"]
+             "grid_voltage", "extreme_load", "power_table", "power_table_half", "mismatch_plus", "mismatch_minus"]
 
 
 def sh(cmd: list[str]) -> str:

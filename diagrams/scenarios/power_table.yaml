@@ -1,5 +1,6 @@
 # The study's per-second table: catenary voltage and DC load power change every second
-# (load per DC link, the train model bypassed; 2124 kW exceeds this power unit's rating).
+# (load per DC link, the train model bypassed). In six of the ten seconds it asks for more than
+# this power unit can take at that voltage (see power_table_half.yaml): shown as it is.
 blocksim_scenario: 1
 name: power_table
 description: per-second grid voltage and load table of the study

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, WidthError
@@ -119,6 +120,21 @@ class Transformer(Block):
                 x[k] = 0.0
 
 
+@numba.njit(cache=True, nogil=True)
+def _conduction(i: float, e: float, udc: float) -> float:
+    """The diodes' conduction sign at the start of a base step: that of the current, or, at zero
+    current, that of e when |e| exceeds u_dc (the bridge starts to conduct), else 0."""
+    if i > 0.0:
+        return 1.0
+    if i < 0.0:
+        return -1.0
+    if e > udc:
+        return 1.0
+    if e < -udc:
+        return -1.0
+    return 0.0
+
+
 @register
 class HBridge(Block):
     """Single-phase H-bridge (4-quadrant converter) with antiparallel diodes, ideal switches.
@@ -135,11 +151,14 @@ class HBridge(Block):
     | diode | out | 1 | | 1 while the pulses are blocked |
 
     Equations. Pulses released: S = S_a − S_b ∈ {−1, 0, 1}; u_ab = S·u_dc; i_dc = S·i.
-    Pulses blocked (diodes only): i > 0: u_ab = u_dc, i_dc = i; i < 0: u_ab = −u_dc,
-    i_dc = −i; i = 0: u_ab = min(max(e, −u_dc), u_dc), i_dc = 0, so that the winding current
-    stays zero while |e| ≤ u_dc and starts with the sign of e when |e| > u_dc (with the
-    transformer's zero-crossing clamp this gives diode rectification and the precharge of the
-    DC link to the peak of e).
+    Pulses blocked (diodes only): the conduction sign s is decided once per base step, at its
+    start (a mode state held through the solver's stages, so that an intermediate stage that
+    crosses zero cannot flip the voltage): s = sign(i) if i ≠ 0, else sign(e) if |e| > u_dc,
+    else 0. Then u_ab = s·u_dc, i_dc = s·i while s·i > 0 (conducting), and otherwise
+    u_ab = min(max(e, −u_dc), u_dc), i_dc = 0 (off: a zero current stays zero while
+    |e| ≤ u_dc, and one that reached zero within the step does not reverse). A current that
+    crosses zero within the step is set to zero at its end by the transformer's clamp: diode
+    rectification without chatter, and the DC link precharges to the peak of e.
     """
 
     type_name = "power.HBridge"
@@ -158,7 +177,11 @@ class HBridge(Block):
     }
     sample_time = INHERITED
 
-    # u = [S_a, S_b, enable, i, e, udc]
+    def __init__(self, name, values):
+        super().__init__(name, values)
+        self.n_z = 1          # the diodes' conduction state, held over each base step
+
+    # u = [S_a, S_b, enable, i, e, udc]; z = [conduction sign while blocked: -1, 0, +1]
     @staticmethod
     def output(t, x, z, u, p, y):
         udc = u[5]
@@ -173,16 +196,18 @@ class HBridge(Block):
             y[1] = s * i
             y[2] = 0.0
         else:
-            if i > 0.0:
-                y[0] = udc
-                y[1] = i
-            elif i < 0.0:
-                y[0] = -udc
-                y[1] = -i
-            else:
+            s = z[0]
+            if s * i > 0.0:
+                y[0] = s * udc
+                y[1] = s * i
+            else:           # not conducting, or the current reached zero within the step
                 y[0] = min(max(u[4], -udc), udc)
                 y[1] = 0.0
             y[2] = 1.0
+
+    @staticmethod
+    def update(t, x, z, u, p, y):
+        z[0] = _conduction(u[3], u[4], u[5])
 
 
 @register
@@ -202,7 +227,7 @@ class AveragedHBridge(Block):
     | diode | out | 1 | | 1 while the pulses are blocked |
 
     Equations: released: u_ab = m·u_dc, i_dc = m·i (m clipped to [−1, 1]); blocked: as
-    ``power.HBridge``. It has the same ports as the PWM and the bridge together (``m`` in place
+    ``power.HBridge`` (conduction sign held over each base step). It has the same ports as the PWM and the bridge together (``m`` in place
     of the gates), so a diagram switches between the two models by swapping one subsystem.
     """
 
@@ -218,7 +243,11 @@ class AveragedHBridge(Block):
     outputs = HBridge.outputs
     sample_time = INHERITED
 
-    # u = [m, enable, i, e, udc]
+    def __init__(self, name, values):
+        super().__init__(name, values)
+        self.n_z = 1
+
+    # u = [m, enable, i, e, udc]; z = [conduction sign while blocked]
     @staticmethod
     def output(t, x, z, u, p, y):
         udc = u[4]
@@ -229,16 +258,18 @@ class AveragedHBridge(Block):
             y[1] = m * i
             y[2] = 0.0
         else:
-            if i > 0.0:
-                y[0] = udc
-                y[1] = i
-            elif i < 0.0:
-                y[0] = -udc
-                y[1] = -i
+            s = z[0]
+            if s * i > 0.0:
+                y[0] = s * udc
+                y[1] = s * i
             else:
                 y[0] = min(max(u[3], -udc), udc)
                 y[1] = 0.0
             y[2] = 1.0
+
+    @staticmethod
+    def update(t, x, z, u, p, y):
+        z[0] = _conduction(u[2], u[3], u[4])
 
 
 _PWM_MODES = ("unipolar", "bipolar")

@@ -10,6 +10,8 @@ Kernels are plain Python functions written in the numba subset, given as static 
 ``update(t, x, z, u, p, y)``
     discrete blocks: advance ``z`` in place at a sample hit, after every output is known;
     ``y`` holds this block's outputs at the hit (read it instead of recomputing them).
+    A continuous block may have discrete states too (modes, like Simulink's mode vector): its
+    ``update`` runs once per base step, before the solver's stages, which all see the same ``z``.
 ``derivative(t, x, z, u, p, dx)``
     continuous blocks: write ``dx/dt``.
 ``project(t, x, z, u, p, x0)``

@@ -218,8 +218,10 @@ class _Gen:
                            for n in self.with_output() if n.rate.kind == "continuous"], ind)
 
     def updates(self, ind: str) -> list[str]:
+        # A continuous block may keep discrete "mode" states (a diode's conduction state, Simulink's
+        # mode vector): its update runs once per base step, so the mode holds through the stages.
         return self.place([self.guarded(n, "update", "", self.sl("sig", *n.y_slice)) for n in self.layout.nodes
-                           if n.cls.update is not None and n.block.n_z and n.rate.kind != "continuous"], ind)
+                           if n.cls.update is not None and n.block.n_z], ind)
 
     def derivatives(self, ind: str) -> list[str]:
         """Every continuous block's dx/dt into the DX row of the work area."""
@@ -289,12 +291,17 @@ class _Gen:
         i2 = ind + "    "
         method = self.layout.method
         proj = self.projections(ind)
+        # Continuous blocks with mode states changed them in the updates: the continuous outputs
+        # are evaluated again before the first stage, so that every stage sees the new modes.
+        modal = any(n.cls.update is not None and n.block.n_z and n.rate.kind == "continuous"
+                    for n in self.layout.nodes)
         if proj:
             # the projections see the end of the step
             proj = [f"{ind}t = t0 + dt", *proj]
         if method == "ode1":
             save = [loop, f"{ind}    {X0} = {X}"] if proj else []
-            return [*save, *self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}", *proj]
+            again = self.minor(ind) if modal else []
+            return [*save, *again, *self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}", *proj]
         # ode2 (Heun): k1 at t, k2 at t + dt from x0 + dt k1, weights 1/2 1/2
         # ode4 (classical RK4): k1..k4 at t, t + dt/2, t + dt/2, t + dt, weights 1 2 2 1 / 6
         stages, scale = (2, "0.5 * dt") if method == "ode2" else (4, "dt / 6.0")
@@ -307,7 +314,8 @@ class _Gen:
                 f"{i2}    for j in range({nx_}):",
                 f"{i2}        {X} = {X0} + a * {DX}",
                 f"{i2}    t = t0 + a",
-                *self.minor(i2 + "    "),
+                *([] if modal else self.minor(i2 + "    ")),
+                *(self.minor(i2) if modal else []),
                 *self.derivatives(i2),
                 f"{i2}ws = {w}",
                 f"{i2}for j in range({nx_}):",

@@ -83,6 +83,7 @@ def compile_model(model: Model, overrides: dict[str, Any], cache_dir: str | None
     """Build the layout, generate and compile the schedule, return a Simulation."""
     from .codegen import build_schedule
     from .simulation import Simulation
+    overrides = {**model.overrides, **overrides}      # those given to load() first
     layout = build_layout(model, overrides)
     module, source, digest = build_schedule(layout, cache_dir)
     return Simulation(layout, module, source, digest, overrides)
@@ -94,7 +95,7 @@ def build_layout(model: Model, overrides: dict[str, Any]) -> Layout:
     _connect(model, nodes)
     _widths(model, nodes)
     dt = model.solver["dt"]
-    _rates(model, nodes, dt)
+    _rates(model, nodes, dt, overrides)
     order, graph = _sort(model, nodes)
     layout = _lay_out(model, order, graph, dt, values)
     return layout
@@ -288,7 +289,7 @@ def _widths(model: Model, nodes: dict[str, Node]) -> None:
 _MAX_TICKS = 1e15   # sample periods in base steps must stay exact in int64 and float64 arithmetic
 
 
-def _parse_sample_time(node: Node, dt: float) -> Rate | None:
+def _parse_sample_time(node: Node, dt: float, evaluator=None) -> Rate | None:
     spec = node.spec
     raw = spec.sample_time
     loc = spec.sample_time_loc
@@ -302,7 +303,7 @@ def _parse_sample_time(node: Node, dt: float) -> Rate | None:
         raw = CONSTANT
     else:
         from .model import _ScopeEvaluator
-        names = _ScopeEvaluator({}).values(spec.scope)
+        names = (evaluator or _ScopeEvaluator({})).values(spec.scope)
         raw = _resolve(raw, names, loc, f"block '{node.path}' sample_time")
     if isinstance(raw, (list, tuple)) and len(raw) != 2:
         raise DiagramError(f"block '{node.path}': sample_time must be a period or [period, offset], got "
@@ -343,8 +344,10 @@ def _parse_sample_time(node: Node, dt: float) -> Rate | None:
     return Rate("discrete", int(round(ticks)), int(round(off)))
 
 
-def _rates(model: Model, nodes: dict[str, Node], dt: float) -> None:
-    explicit = {p: _parse_sample_time(n, dt) for p, n in nodes.items()}
+def _rates(model: Model, nodes: dict[str, Node], dt: float, overrides: dict[str, Any] | None = None) -> None:
+    from .model import _ScopeEvaluator
+    evaluator = _ScopeEvaluator(overrides or {})     # a sample time may name an overridden parameter
+    explicit = {p: _parse_sample_time(n, dt, evaluator) for p, n in nodes.items()}
     for p, n in nodes.items():
         if n.block.n_x and explicit[p] is None:
             explicit[p] = Rate("continuous")

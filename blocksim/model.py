@@ -112,6 +112,7 @@ class Model:
     loc: Location
     metrics: dict[str, Any] = field(default_factory=dict)     # the 'metrics' section, scenario merged
     scenario: dict[str, Any] | None = None                    # name, file, description of the scenario
+    overrides: dict[str, Any] = field(default_factory=dict)   # the overrides given to load(), used by compile()
 
     # -- parameters ------------------------------------------------------------------------
     def parameter_names(self) -> list[str]:
@@ -314,7 +315,7 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
     builder.flatten(root, file, base_dir or os.path.dirname(os.path.abspath(file)), "", scope, [os.path.abspath(file)])
     top_ports = builder.ports.pop("", None)
 
-    values_scope = _ScopeEvaluator({})
+    values_scope = _ScopeEvaluator(overrides or {})   # solver, log and metrics may name overridden parameters
     top_values = values_scope.values(scope)
     solver = _parse_solver(root, top_values, top)
     if scen is not None and "stop_time" in scen["data"]:
@@ -343,6 +344,7 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
                   scenario=None if scen is None else {k: scen[k] for k in ("name", "file", "description", "seed",
                                                                            "random")})
     _evaluate_blocks(model, overrides or {})   # every parameter error is reported at load time
+    model.overrides = dict(overrides or {})
     return model
 
 

@@ -7,7 +7,7 @@ blocksim: 1
 name: single_rectifier_pi
 description: one CRH5 4QC under PI dq-decoupling control
 scenario: scenarios/stable_flat.yaml
-solver: {method: ode4, dt: 1.0e-5, stop_time: 3.0}
+solver: {method: ode4, dt: dt_s, stop_time: 3.0}
 parameters:
   dt_s: 1.0e-5              # base step (the PWM is sampled at it)
   ts_ctrl_s: 1.0e-4         # controller sample period (10 kHz)

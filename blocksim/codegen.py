@@ -213,9 +213,20 @@ class _Gen:
         return self.place([self.guarded(n, "output", "", self.sl("sig", *n.y_slice)) for n in self.with_output()],
                           ind)
 
-    def minor(self, ind: str) -> list[str]:
+    def minor(self, ind: str, only: set[str] | None = None) -> list[str]:
         return self.place([self.call(n, "output", "", self.sl("sig", *n.y_slice))
-                           for n in self.with_output() if n.rate.kind == "continuous"], ind)
+                           for n in self.with_output() if n.rate.kind == "continuous"
+                           and (only is None or n.path in only)], ind)
+
+    def modal_closure(self) -> set[str]:
+        """The continuous blocks with mode states and every continuous block that reads them,
+        directly or through others: the outputs that a change of mode can change."""
+        cont = [n for n in self.with_output() if n.rate.kind == "continuous"]
+        out = {n.path for n in cont if n.cls.update is not None and n.block.n_z}
+        for n in cont:                     # sorted order: a reader comes after what it reads
+            if any(src in out for src, _ in n.drivers.values()):
+                out.add(n.path)
+        return out
 
     def updates(self, ind: str) -> list[str]:
         # A continuous block may keep discrete "mode" states (a diode's conduction state, Simulink's
@@ -293,14 +304,13 @@ class _Gen:
         proj = self.projections(ind)
         # Continuous blocks with mode states changed them in the updates: the continuous outputs
         # are evaluated again before the first stage, so that every stage sees the new modes.
-        modal = any(n.cls.update is not None and n.block.n_z and n.rate.kind == "continuous"
-                    for n in self.layout.nodes)
+        modal = self.modal_closure()
         if proj:
             # the projections see the end of the step
             proj = [f"{ind}t = t0 + dt", *proj]
         if method == "ode1":
             save = [loop, f"{ind}    {X0} = {X}"] if proj else []
-            again = self.minor(ind) if modal else []
+            again = self.minor(ind, modal) if modal else []
             return [*save, *again, *self.derivatives(ind), loop, f"{ind}    {X} += dt * {DX}", *proj]
         # ode2 (Heun): k1 at t, k2 at t + dt from x0 + dt k1, weights 1/2 1/2
         # ode4 (classical RK4): k1..k4 at t, t + dt/2, t + dt/2, t + dt, weights 1 2 2 1 / 6
@@ -314,8 +324,8 @@ class _Gen:
                 f"{i2}    for j in range({nx_}):",
                 f"{i2}        {X} = {X0} + a * {DX}",
                 f"{i2}    t = t0 + a",
-                *([] if modal else self.minor(i2 + "    ")),
-                *(self.minor(i2) if modal else []),
+                *self.minor(i2 + "    "),
+                *([f"{i2}else:", *self.minor(i2 + "    ", modal)] if modal else []),
                 *self.derivatives(i2),
                 f"{i2}ws = {w}",
                 f"{i2}for j in range({nx_}):",

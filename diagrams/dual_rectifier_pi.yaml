@@ -17,7 +17,7 @@ parameters:
   grid_kv: [27.5]
   dead_start_s: []          # neutral sections: dead catenary on [start, end)
   dead_end_s: []
-  # track and train
+  # track and train (profiles are slow: sampled at the controller rate)
   speed_times_s: [0.0]
   speed_kmh: [200.0]
   grade_times_s: [0.0]
@@ -66,15 +66,15 @@ blocks:
   diode:  {type: routing.Mux, params: {n_inputs: 2}}
   i_dc:   {type: routing.Mux, params: {n_inputs: 2}}
   dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v, chopper_on_v: chopper_on_v}}
-  speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}}
-  grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}}
+  speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}, sample_time: ts_ctrl_s}
+  grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}, sample_time: ts_ctrl_s}
   train:  {type: traction.TrainModel, params: {v0_kmh: v0_kmh}}
-  table:  {type: sources.PiecewiseLinear, params: {times: table_times_s, values: table_kw}}
-  kw:     {type: math.Gain, params: {k: 1000 * use_power_table}}
-  train_w: {type: math.Gain, params: {k: 1 - use_power_table}}
+  table:  {type: sources.PiecewiseLinear, params: {times: table_times_s, values: table_kw}, sample_time: ts_ctrl_s}
+  kw:     {type: math.Gain, params: {k: 1000 * use_power_table}, sample_time: ts_ctrl_s}
+  train_w: {type: math.Gain, params: {k: 1 - use_power_table}, sample_time: ts_ctrl_s}
   one:    {type: sources.Constant, params: {value: 1}}
   aux:    {type: sources.Constant, params: {value: p_aux_w}}
-  p_sum:  {type: math.Sum, params: {signs: "++"}}
+  p_sum:  {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
   p_ramp: {type: math.RateLimiter, params: {rising_per_s: p_rate_w_s, falling_per_s: -p_rate_w_s},
            sample_time: ts_ctrl_s}
   p_seq:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}

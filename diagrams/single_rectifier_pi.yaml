@@ -16,7 +16,7 @@ parameters:
   grid_kv: [27.5]
   dead_start_s: []          # neutral sections: dead catenary on [start, end)
   dead_end_s: []
-  # track and train
+  # track and train (profiles are slow: sampled at the controller rate)
   speed_times_s: [0.0]
   speed_kmh: [200.0]
   grade_times_s: [0.0]
@@ -58,15 +58,15 @@ blocks:
            params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
   ba:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 0, dt_s: dt_s}}
   dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v, chopper_on_v: chopper_on_v, l2_h: 2 * 0.84e-3, c2_f: 1.5e-3}}
-  speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}}
-  grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}}
+  speed:  {type: sources.PiecewiseLinear, params: {times: speed_times_s, values: speed_kmh}, sample_time: ts_ctrl_s}
+  grade:  {type: sources.PiecewiseLinear, params: {times: grade_times_s, values: grade_permille}, sample_time: ts_ctrl_s}
   train:  {type: traction.TrainModel, params: {v0_kmh: v0_kmh}}
-  table:  {type: sources.PiecewiseLinear, params: {times: table_times_s, values: table_kw}}
-  kw:     {type: math.Gain, params: {k: 1000 * use_power_table * load_share}}
-  train_w: {type: math.Gain, params: {k: (1 - use_power_table) * load_share}}
+  table:  {type: sources.PiecewiseLinear, params: {times: table_times_s, values: table_kw}, sample_time: ts_ctrl_s}
+  kw:     {type: math.Gain, params: {k: 1000 * use_power_table * load_share}, sample_time: ts_ctrl_s}
+  train_w: {type: math.Gain, params: {k: (1 - use_power_table) * load_share}, sample_time: ts_ctrl_s}
   one:    {type: sources.Constant, params: {value: 1}}
   aux:    {type: sources.Constant, params: {value: p_aux_w}}
-  p_sum:  {type: math.Sum, params: {signs: "++"}}
+  p_sum:  {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
   share:  {type: math.Gain, params: {k: load_share}}
   p_ramp: {type: math.RateLimiter, params: {rising_per_s: load_share * p_rate_w_s, falling_per_s: -load_share * p_rate_w_s},
            sample_time: ts_ctrl_s}

@@ -214,9 +214,28 @@ class _Gen:
                           ind)
 
     def minor(self, ind: str, only: set[str] | None = None) -> list[str]:
+        """The continuous outputs at a solver stage: only those that a derivative or a projection
+        reads, directly or through other continuous blocks (the major pass of the next step
+        recomputes every output, so the others need not follow the stages)."""
+        needed = self.stage_closure()
         return self.place([self.call(n, "output", "", self.sl("sig", *n.y_slice))
-                           for n in self.with_output() if n.rate.kind == "continuous"
+                           for n in self.with_output() if n.path in needed
                            and (only is None or n.path in only)], ind)
+
+    def stage_closure(self) -> set[str]:
+        if getattr(self, "_stage_closure", None) is None:
+            cont = {n.path: n for n in self.with_output() if n.rate.kind == "continuous"}
+            readers = [n for n in self.layout.nodes if n.block.n_x and (n.cls.derivative is not None
+                                                                         or n.cls.project is not None)]
+            need: set[str] = set()
+            stack = [src for n in readers for src, _ in n.drivers.values()]
+            while stack:
+                path = stack.pop()
+                if path in cont and path not in need:
+                    need.add(path)
+                    stack += [src for src, _ in cont[path].drivers.values()]
+            self._stage_closure = need
+        return self._stage_closure
 
     def modal_closure(self) -> set[str]:
         """The continuous blocks with mode states and every continuous block that reads them,

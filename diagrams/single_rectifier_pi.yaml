@@ -16,6 +16,7 @@ parameters:
   grid_kv: [27.5]
   dead_start_s: []          # neutral sections: dead catenary on [start, end)
   dead_end_s: []
+  udc_ramp_v_s: 3000        # U_dc* ramp after a restart (from the sagged voltage back to 3600 V)
   # track and train (profiles are slow: sampled at the controller rate)
   speed_times_s: [0.0]
   speed_kmh: [200.0]
@@ -49,7 +50,8 @@ blocks:
   cat:    {type: supply.Catenary, params: {times_s: grid_times_s, kv_rms: grid_kv,
                                            dead_start_s: dead_start_s, dead_end_s: dead_end_s}}
   seq:    {type: supply.NeutralSectionSequencer, params: {dead_start_s: dead_start_s, dead_end_s: dead_end_s,
-                                                          udc_ref_v: udc_ref_v}, sample_time: ts_ctrl_s}
+                                                          udc_ref_v: udc_ref_v, udc_ramp_v_s: udc_ramp_v_s},
+           sample_time: ts_ctrl_s}
   xf:     {type: power.Transformer, params: {ratio: ratio, ln_h: ln_h, rn_ohm: rn_ohm}}
   pll:    {type: grid.SOGIPLL, params: {external_hold: level}, sample_time: ts_ctrl_s}
   vloop:  {type: subsystem, file: lib/voltage_loop.yaml,

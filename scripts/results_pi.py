@@ -3,6 +3,8 @@
 
 Each scenario is one ``blocksim run`` of the diagram (the command is printed next to its
 table), followed by ``blocksim metrics --segments`` and the ``grid`` and ``iq`` plot presets.
+The page's text before the per-scenario sections is ``docs/results-pi.intro.md``; the summary
+table and the sections are generated.
 Run: ``.venv/bin/python scripts/results_pi.py [--diagram diagrams/dual_rectifier_pi.yaml]
 [--scenarios NAME ...]`` (about 3 minutes on 2 cores, most of it compiling).
 """
@@ -15,7 +17,7 @@ import sys
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCENARIOS = ["stable_flat", "grade_change", "ns_flat", "ns_uphill", "ns_downhill", "all_situation",
+SCENARIOS = ["stable_flat", "grade_change", "ns_flat", "ns_uphill", "ns_downhill", "ns_uphill_step", "all_situation",
              "grid_voltage", "extreme_load", "power_table", "power_table_half", "mismatch_plus", "mismatch_minus"]
 
 
@@ -52,10 +54,49 @@ def main() -> int:
         parts.append(f"### {scen}\n\n```\n{' '.join(run_cmd)}\nblocksim metrics {h5} --segments\n```\n\n"
                      f"{first}\n\n```\n{table.rstrip()}\n```\n\n"
                      f"![grid voltage, current and DC voltage]({figs[0]})  \n![q-axis currents]({figs[1]})\n")
-    with open(os.path.join(REPO, args.out + ".tables"), "w", encoding="utf-8") as fh:
-        fh.write("\n".join(parts))
-    print(f"wrote {args.out}.tables (paste into {args.out} under 'Per-scenario results')")
+    intro_path = os.path.join(REPO, os.path.splitext(args.out)[0] + ".intro.md")
+    with open(intro_path, encoding="utf-8") as fh:
+        intro = fh.read().rstrip() + "\n"
+    with open(os.path.join(REPO, args.out), "w", encoding="utf-8") as fh:
+        fh.write(intro + "\n## Summary\n\n" + summary(name, args.scenarios) + "\n\n## Per scenario\n\n" +
+                 "\n".join(parts))
+    print(f"wrote {args.out}")
     return 0
+
+
+def summary(name: str, scenarios: list[str]) -> str:
+    """One line per scenario: the worst segment after start-up for each DC-voltage metric, and
+    the steady-state THD and power factor of the last segment."""
+    sys.path.insert(0, REPO)
+    from blocksim import metrics
+    head = ("| scenario | worst dU_max after start-up (V, %) | overshoot sigma max (%) | longest settling (s) | "
+            "largest dU_pp (V) | THD primary, last segment (%) | THD winding 1 (%) | PF |\n"
+            "|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for scen in scenarios:
+        rows = metrics.compute(os.path.join(REPO, f"runs/{name}-{scen}.h5"), segments=True)
+        segs = [r for r in rows[:-1] if r["start_s"] > 0.0] or rows[:-1]
+        def pick(r, *keys):
+            v = r.get("udc")
+            for k in keys:
+                v = None if v is None else v.get(k)
+            return v
+        dus = [(pick(r, "overshoot", "du_max_v"), pick(r, "overshoot", "du_max_pct")) for r in segs]
+        dus = [d for d in dus if d[0] is not None]
+        du = max(dus, key=lambda d: abs(d[0])) if dus else (float("nan"), float("nan"))
+        sig = max((pick(r, "overshoot", "sigma_pct") or 0.0) for r in segs)
+        st = [pick(r, "settling_time_s") for r in segs]
+        never = any(x is not None and x != x for x in st)
+        st_txt = "never (in a segment)" if never else f"{max((x or 0.0) for x in st):.3g}"
+        pp = max((pick(r, "fluctuation", "pp_v") or 0.0) for r in segs)
+        last = rows[-2] if len(rows) > 1 else rows[-1]
+        thd_p = last["thd"].get("primary", {}).get("thd_pct")
+        thd_w = last["thd"].get("winding 1", {}).get("thd_pct")
+        pf = (last["power_factor"] or {}).get("pf")
+        f = lambda x, d=3: "-" if x is None else f"{x:.{d}g}"
+        lines.append(f"| {scen} | {du[0]:.4g} ({du[1]:.3g} %) | {sig:.3g} | {st_txt} | {pp:.4g} | {f(thd_p)} | "
+                     f"{f(thd_w)} | {f(pf)} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

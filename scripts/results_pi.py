@@ -85,9 +85,10 @@ def summary(name: str, scenarios: list[str]) -> str:
         dus = [d for d in dus if d[0] is not None]
         du = max(dus, key=lambda d: abs(d[0])) if dus else (float("nan"), float("nan"))
         sig = max((pick(r, "overshoot", "sigma_pct") or 0.0) for r in segs)
-        st = [pick(r, "settling_time_s") for r in segs]
-        never = any(x is not None and x != x for x in st)
-        st_txt = "never (in a segment)" if never else f"{max((x or 0.0) for x in st):.3g}"
+        st = [(pick(r, "settling_time_s"), r["segment"]) for r in segs]
+        never = [name for x, name in st if x is not None and x != x]
+        finite = [x for x, _ in st if x is not None and x == x]
+        st_txt = f"{max(finite, default=0.0):.3g}" + (f"; never in: {', '.join(never)}" if never else "")
         pp = max((pick(r, "fluctuation", "pp_v") or 0.0) for r in segs)
         last = rows[-2] if len(rows) > 1 else rows[-1]
         thd_p = last["thd"].get("primary", {}).get("thd_pct")

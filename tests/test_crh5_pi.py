@@ -87,6 +87,9 @@ def test_neutral_section_sequence(ns_run):
     open_ = (t > 1.91) & (t < 2.44)
     assert np.max(np.abs(r["xf.i"][open_])) == 0.0
     np.testing.assert_allclose(r["p_load.y"][open_], 50e3, rtol=1e-12)
+    # the PLL is held while the breaker is open: its frequency stays at the grid's 100 pi
+    omega = r["pll.omega"][open_]
+    assert np.ptp(omega) == 0.0 and omega[0] == pytest.approx(100 * math.pi, abs=0.05)
     # the auxiliaries drain the link: C dU/dt = -P/U, so U(t)^2 = U0^2 - 2 P (t - t0)/C_eq with
     # C_eq = C_d + C_2 (9 mF; the filter capacitor discharges through its inductor too)
     k0, k1 = np.searchsorted(t, 1.95), np.searchsorted(t, 2.40)

@@ -20,6 +20,7 @@ import numba
 
 from . import __version__
 from .compiler import Layout, Node
+from .nbutil import NOALIAS, raise_unswitch_threshold
 from .inliner import NotInlinable, instantiate, parse_kernel
 
 SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "400"))  # lines, above: segments
@@ -300,14 +301,15 @@ class _Gen:
         views = {v: e for e, v in self.views.items()}
         used_v = sorted({int(i) for i in re.findall(r"\bv(\d+)\b", text)})
         used_h = sorted({int(i) for i in re.findall(r"\bh(\d+)\b", text)})
-        head = [f"    h{i} = (k - {self.rates[i][1]}) % {self.rates[i][0]} == 0" for i in used_h]
+        head = []          # the hit flags come from the step loop's counters (no modulo per call)
         for i in used_v:
             a, b = map(int, re.match(r"mem\[(\d+):(\d+)\]", views[f"v{i}"]).groups())
             head.append(f"    v{i} = _view(base, {a}, {b - a})")
+        flags = "".join(f", h{i}" for i in used_h)
         self.segments.append(["@njit(cache=True, nogil=True, error_model='numpy')",
-                              f"def {name}(t, k, base):", "    mem = _view(base, 0, N_MEM)", *head,
+                              f"def {name}(t, k, base{flags}):", "    mem = _view(base, 0, N_MEM)", *head,
                               *["    " + line for line in lines], "    return"])
-        return f"{name}(t, k, base)"
+        return f"{name}(t, k, base{flags})"
 
     def solver(self, ind: str) -> list[str]:
         """One step of the fixed-step solver. The stages run in a loop so that the continuous
@@ -401,7 +403,10 @@ class _Gen:
             *["    " + line for line in major],
             "    return row",
         ]
-        chunk = ["@njit(cache=True, nogil=True, error_model='numpy')",
+        # noalias (mem and log never overlap) lets LLVM keep the states in registers across the
+        # log stores. Not with segments: they reach mem through its address, not the argument.
+        noalias = ", noalias=True" if NOALIAS and not self.segmented else ""
+        chunk = [f"@njit(cache=True, nogil=True, error_model='numpy'{noalias})",
                  "def chunk(k0, n, dt, mem, log, log_on, dec):",
                  *self.prologue(body), *body]
         batch = [
@@ -457,7 +462,7 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
         {m for m, _ in gen.imports}
     h.update(_kernel_files_digest(modules).encode())
     h.update(f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
-             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES}".encode())
+             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES} unswitch {raise_unswitch_threshold()}".encode())
     digest = h.hexdigest()[:20]
     root = cache_root(cache_dir)
     mod_name = f"blocksim_schedule_{digest}"

@@ -1,6 +1,8 @@
 """numba helpers for the generated schedules."""
 from __future__ import annotations
 
+import os
+
 from numba import types
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
@@ -32,3 +34,55 @@ def view(typingctx, base, start, n):
         return ary._getvalue()
 
     return sig, codegen
+
+
+def enable_noalias() -> bool:
+    """Let ``njit(noalias=True)`` set numba's internal ``noalias`` compiler flag (LLVM ``noalias``
+    on the array arguments), which numba has but does not expose as a decorator option.
+
+    With it, LLVM knows that the log array and the state array of a schedule do not overlap,
+    so it keeps the states in registers from step to step even though each step stores into
+    the log (without it every log store forces the states through memory). Returns False, and
+    the schedules are compiled without the flag, where this numba's internals differ."""
+    try:
+        from numba.core import cpu
+        from numba.core.compiler import Flags
+        from numba.core.options import TargetOptions
+        if "noalias" not in Flags.options:
+            return False
+        if not isinstance(getattr(cpu.CPUTargetOptions, "noalias", None), TargetOptions.Mapping):
+            cpu.CPUTargetOptions.noalias = TargetOptions.Mapping("noalias")
+        return True
+    except Exception:  # noqa: BLE001 - any difference in numba's internals: go without
+        return False
+
+
+NOALIAS = enable_noalias()
+
+
+def _unswitch_threshold() -> int:
+    value = os.environ.get("BLOCKSIM_UNSWITCH_THRESHOLD", "500")
+    try:
+        return max(int(value), 0)
+    except ValueError:
+        raise ValueError(f"BLOCKSIM_UNSWITCH_THRESHOLD must be an integer, got {value!r}") from None
+
+
+def raise_unswitch_threshold() -> int:
+    """Let LLVM unswitch larger loops: a schedule's step loop holds many branches on parameters
+    (a PID's ``kd != 0``, an anti-windup mode) that never change during a run; unswitched, each
+    runs once per chunk instead of once per step. LLVM's default size limit (50) keeps the
+    logged step loop, which is larger than the unlogged one, from being unswitched, and the
+    logged loop then ran at half the speed of the unlogged one. Process-wide (an LLVM option);
+    ``BLOCKSIM_UNSWITCH_THRESHOLD=0`` leaves LLVM's default. Returns the threshold in use."""
+    global _UNSWITCH
+    if _UNSWITCH is None:
+        value = _unswitch_threshold()
+        if value:
+            import llvmlite.binding as llvm
+            llvm.set_option("blocksim", f"-unswitch-threshold={value}")
+        _UNSWITCH = value
+    return _UNSWITCH
+
+
+_UNSWITCH: int | None = None

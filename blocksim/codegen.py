@@ -462,7 +462,8 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
         {m for m, _ in gen.imports}
     h.update(_kernel_files_digest(modules).encode())
     h.update(f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
-             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES} unswitch {raise_unswitch_threshold()}".encode())
+             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES} unswitch {raise_unswitch_threshold()} "
+             f"noalias {NOALIAS}".encode())
     digest = h.hexdigest()[:20]
     root = cache_root(cache_dir)
     mod_name = f"blocksim_schedule_{digest}"
@@ -474,8 +475,75 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
         os.replace(tmp, path)
     if mod_name in sys.modules:
         return sys.modules[mod_name], source, digest
+    _precompile_segments(path, mod_name, source)
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[mod_name] = module
     spec.loader.exec_module(module)
     return module, source, digest
+
+
+_SEGMENT_DEF = re.compile(r"^def (segment\d+)\(t, k, base((?:, h\d+)*)\):", re.M)
+_WORKER = """
+import importlib.util, sys
+from numba import types
+from blocksim.nbutil import raise_unswitch_threshold
+raise_unswitch_threshold()
+path, name = sys.argv[1], sys.argv[2]
+spec = importlib.util.spec_from_file_location(name, path)
+module = importlib.util.module_from_spec(spec)
+sys.modules[name] = module            # as in the main process: numba records the module's name
+spec.loader.exec_module(module)
+for item in sys.argv[3:]:
+    seg, flags = item.split(":")
+    getattr(module, seg).compile((types.float64, types.int64, types.uint64) + (types.boolean,) * int(flags))
+"""
+
+
+def compile_workers() -> int:
+    """How many processes compile a new schedule's segments (``BLOCKSIM_COMPILE_WORKERS``; default
+    the number of CPUs, at most 4; 0 or 1: compile them in this process)."""
+    value = os.environ.get("BLOCKSIM_COMPILE_WORKERS")
+    if value is None:
+        return min(os.cpu_count() or 1, 4)
+    try:
+        return max(int(value), 0)
+    except ValueError:
+        raise ValueError(f"BLOCKSIM_COMPILE_WORKERS must be an integer, got {value!r}") from None
+
+
+def _precompile_segments(path: str, mod_name: str, source: str) -> None:
+    """Compile the segment functions of a schedule that is not in numba's cache yet in parallel
+    worker processes, which leave them in the on-disk cache; the step loop compiled here then
+    loads them. numba compiles under a process-wide lock, so this is the only way to use more
+    than one core, and the segments are most of a large diagram's compile time. Any failure
+    leaves the work to this process, as without workers."""
+    import subprocess
+    segs = [(m.group(1), m.group(2).count(",")) for m in _SEGMENT_DEF.finditer(source)]
+    workers = min(compile_workers(), len(segs) // 2)
+    if workers < 2:
+        return
+    cache = os.path.join(os.path.dirname(path), "__pycache__")
+    if os.path.isdir(cache) and any(f.startswith(mod_name + ".") for f in os.listdir(cache)):
+        return                       # compiled before: numba loads it from the cache
+    sizes = {name: len(body) for name, body in
+             zip([m.group(1) for m in _SEGMENT_DEF.finditer(source)], re.split(_SEGMENT_DEF, source)[3::3])}
+    shares: list[list[str]] = [[] for _ in range(workers)]
+    load = [0] * workers
+    for name, flags in sorted(segs, key=lambda x: -sizes.get(x[0], 0)):   # largest first, to the least loaded
+        j = load.index(min(load))
+        shares[j].append(f"{name}:{flags}")
+        load[j] += sizes.get(name, 1)
+    # the workers import what this process imports (blocksim, the block modules) from where it does
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p and os.path.isdir(p)))
+    procs = []
+    try:
+        for share in shares:
+            procs.append(subprocess.Popen([sys.executable, "-c", _WORKER, path, mod_name, *share], env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        for proc in procs:
+            proc.wait(timeout=600)
+    except (OSError, subprocess.SubprocessError):
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()

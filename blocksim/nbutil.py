@@ -43,7 +43,10 @@ def enable_noalias() -> bool:
     With it, LLVM knows that the log array and the state array of a schedule do not overlap,
     so it keeps the states in registers from step to step even though each step stores into
     the log (without it every log store forces the states through memory). Returns False, and
-    the schedules are compiled without the flag, where this numba's internals differ."""
+    the schedules are compiled without the flag, where this numba's internals differ
+    (or with ``BLOCKSIM_NOALIAS=0``)."""
+    if os.environ.get("BLOCKSIM_NOALIAS", "1") == "0":
+        return False
     try:
         from numba.core import cpu
         from numba.core.compiler import Flags

@@ -475,11 +475,11 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
         os.replace(tmp, path)
     if mod_name in sys.modules:
         return sys.modules[mod_name], source, digest
-    _precompile_segments(path, mod_name, source)
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[mod_name] = module
     spec.loader.exec_module(module)
+    _precompile_segments(module, path, mod_name, source)
     return module, source, digest
 
 
@@ -512,7 +512,16 @@ def compile_workers() -> int:
         raise ValueError(f"BLOCKSIM_COMPILE_WORKERS must be an integer, got {value!r}") from None
 
 
-def _precompile_segments(path: str, mod_name: str, source: str) -> None:
+def _in_numba_cache(module: ModuleType, names: list[str]) -> bool:
+    """Whether numba's on-disk cache holds these functions of ``module`` (wherever NUMBA_CACHE_DIR
+    puts it); False when unsure."""
+    try:
+        return all(os.path.exists(getattr(module, name)._cache._cache_file._index_path) for name in names)
+    except AttributeError:       # another numba's internals: assume not cached
+        return False
+
+
+def _precompile_segments(module: ModuleType, path: str, mod_name: str, source: str) -> None:
     """Compile the segment functions of a schedule that is not in numba's cache yet in parallel
     worker processes, which leave them in the on-disk cache; the step loop compiled here then
     loads them. numba compiles under a process-wide lock, so this is the only way to use more
@@ -523,9 +532,8 @@ def _precompile_segments(path: str, mod_name: str, source: str) -> None:
     workers = min(compile_workers(), len(segs) // 2)
     if workers < 2:
         return
-    cache = os.path.join(os.path.dirname(path), "__pycache__")
-    if os.path.isdir(cache) and any(f.startswith(mod_name + ".") for f in os.listdir(cache)):
-        return                       # compiled before: numba loads it from the cache
+    if _in_numba_cache(module, [name for name, _ in segs]):
+        return                       # compiled before: numba loads them from its cache
     sizes = {name: len(body) for name, body in
              zip([m.group(1) for m in _SEGMENT_DEF.finditer(source)], re.split(_SEGMENT_DEF, source)[3::3])}
     shares: list[list[str]] = [[] for _ in range(workers)]

@@ -23,7 +23,7 @@ from .compiler import Layout, Node
 from .nbutil import NOALIAS, raise_unswitch_threshold
 from .inliner import NotInlinable, instantiate, parse_kernel
 
-SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "400"))  # lines, above: segments
+SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "200"))  # lines, above: segments
 SEGMENT_LINES = int(os.environ.get("BLOCKSIM_SEGMENT_LINES", "150"))          # lines per segment
 
 # How kernels enter the schedule: 'source' pastes their bodies (fast to compile and to run),

@@ -559,3 +559,32 @@ def test_dt_10us_against_1us():
     assert rms > 0.0                                       # the switching instants do differ
     i10, i1 = coarse["xf.i"], fine["xf.i"][::10]
     assert math.sqrt(np.mean((i10 - i1) ** 2)) / math.sqrt(np.mean(i1 ** 2)) < 0.03   # measured 1.2 %
+
+
+# ----------------------------------------------------------------------------------------------
+# 7. bipolar against unipolar modulation
+# ----------------------------------------------------------------------------------------------
+def test_bipolar_pwm_puts_its_first_group_at_the_carrier_frequency():
+    """Bipolar SPWM switches both legs together (S_b = 1 − S_a, u_ab = ±u_dc, never 0), so its
+    first carrier group sits at f_c = 250 Hz (harmonic 5 of 50 Hz and its sideband 3; sideband 7
+    is shared with unipolar's 2 f_c − 3 f_1); unipolar moves it to 2 f_c (harmonics 9 and 11) and
+    leaves harmonics 3 and 5 nearly empty (§6)."""
+    spectra = {}
+    for mode in ("unipolar", "bipolar"):
+        sim = blocksim.load(ONE_BRIDGE, overrides={"pwm.mode": mode}).compile()
+        res = sim.run(stop_time=0.2, log=None)
+        g = res["pwm.gates"]
+        if mode == "bipolar":
+            np.testing.assert_array_equal(g[:, 0] + g[:, 1], 1.0)
+        else:
+            assert np.any(g[:, 0] == g[:, 1])                  # the zero state u_ab = 0 occurs
+        k = window(res, 0.1, 0.2)
+        t, i = res.time[k], res["xf.i"][k]
+        i1 = abs(harmonic(i, t, 1))
+        spectra[mode] = {h: abs(harmonic(i, t, h)) / i1 for h in (3, 5, 7, 9, 11)}
+    bi, uni = spectra["bipolar"], spectra["unipolar"]
+    f_c_group = lambda s: math.hypot(s[3], s[5])                               # noqa: E731
+    two_f_c_group = lambda s: math.hypot(s[9], s[11])                          # noqa: E731
+    assert f_c_group(bi) > 5 * f_c_group(uni), (bi, uni)
+    assert f_c_group(bi) > two_f_c_group(bi), bi
+    assert two_f_c_group(uni) > 5 * f_c_group(uni), uni

@@ -1,0 +1,585 @@
+"""TD3, Twin Delayed Deep Deterministic policy gradient (Fujimoto, van Hoof, Meger 2018).
+
+Written in the style of CleanRL's ``td3_continuous_action.py``: the networks, then one
+configuration dataclass holding every hyperparameter, then the agent whose :meth:`TD3.update`
+reads top to bottom as the algorithm. The agent holds no replay buffer and no environment; the
+training loop (the DRL issue's trainer) owns both and drives the agent like this::
+
+    agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(diagram["training"]))
+    for each agent step (one sample time of the agent block):
+        a = agent.act(obs, explore=True)                # Gaussian exploration, clipped to [-1, 1]
+        ... advance the plant, observe r, obs', terminated, truncated
+        buffer.add(obs, a, r, obs', terminated)         # NOT terminated or truncated (see below)
+        if buffer.size >= cfg.learning_starts:
+            for _ in range(cfg.updates_per_step):
+                idx, w, batch = buffer.sample(cfg.batch_size, beta, rng)
+                info = agent.update(batch, is_weights=w)
+                buffer.update_priorities(idx, info["td_abs"])
+        agent.step()                                    # ONE agent step: noise decay, target update
+
+Agent-step semantics (explicit, because the study's tool counts in agent steps)
+------------------------------------------------------------------------------
+* :meth:`TD3.step` is called once per agent step (environment transition), after that step's
+  updates. It increments ``agent_steps``, multiplies both noise standard deviations by their
+  decay factors (floored at their minima) and, with ``target_update_on == "agent_steps"``,
+  soft-updates all target networks when ``agent_steps % target_update_every == 0`` and at least
+  one critic update has happened (before learning starts the targets equal the online networks,
+  so the update would only add rounding). Hence after ``n`` calls
+  ``explore_std == max(explore_std0 * (1 - explore_std_decay)**n, explore_std_min)`` (the same
+  for the smoothing std), and target updates happen at agent steps 10, 20, 30, ...
+* :meth:`TD3.update` is one critic update (both critics), plus an actor update on every
+  ``policy_delay``-th critic update (critic updates 2, 4, 6, ... as in the authors' code,
+  ``total_it % policy_freq == 0`` after the increment). The policy delay and the target-update
+  period are independent counters (the study: delay 2 in critic updates, target period 10 in
+  agent steps). With ``target_update_on == "policy_update"`` (the authors' code) the targets
+  are instead soft-updated right after each actor update and ``target_update_every`` is unused.
+
+Update equations (one call of :meth:`TD3.update`, batch of size M)
+-----------------------------------------------------------------
+* target action ``a' = clip(pi_targ(s') + clip(eps, -c, c), -1, 1)``, ``eps ~ N(0, smooth_std^2)``
+  (target policy smoothing, TD3 paper sec. 5.3);
+* ``y = r + gamma * (1 - terminated) * min(Q1_targ(s', a'), Q2_targ(s', a'))`` (clipped double
+  Q). Only a true termination stops the bootstrap: the end of an episode by its time limit (the
+  study's 10 s) is a truncation and is stored with ``terminated = 0``, so it bootstraps;
+* ``delta_k = Q_k(s, a) - y`` and the critic loss, per critic,
+  ``L_k = 1/(2M) * sum_i w_i * delta_k,i^2`` (MathWorks' rlTD3Agent loss, with the importance
+  sampling weights ``w_i`` of prioritized replay when given, else ``w_i = 1``); the two losses
+  are summed (the critics share no parameter, so this is the same as two separate steps);
+* the priority returned for prioritized replay is ``max(|delta_1|, |delta_2|)`` per sample
+  (the study; same as :func:`controllers.replay.twin_td_abs`);
+* every ``policy_delay``-th update: actor loss ``-1/M * sum_i Q1(s_i, pi(s_i))`` (the paper and
+  MathWorks: the first critic), gradient w.r.t. the actor parameters only;
+* gradients: each parameter tensor's gradient is clipped separately to l2 norm
+  ``grad_clip`` (MathWorks' ``GradientThreshold = 1`` with the default
+  ``GradientThresholdMethod = "l2norm"``, which acts per learnable parameter), i.e. the
+  per-tensor equivalent of ``torch.nn.utils.clip_grad_norm_(p, 1.0)`` for each ``p``; then
+  ``torch.optim.Adam(weight_decay=...)``: the L2 factor enters as ``+ lambda * w`` in the
+  gradient, i.e. classic L2 regularisation (MathWorks' ``L2RegularizationFactor``), NOT AdamW's
+  decoupled decay. The L2 term is added after clipping (inside Adam's step);
+* soft target update ``theta_targ <- (1 - tau) theta_targ + tau theta`` for the target actor and
+  both target critics (``torch._foreach_lerp_``).
+
+The twin critics are evaluated in one fused forward: their weights are stacked as
+``(2, fan_in, fan_out)`` tensors and each layer is one ``torch.baddbmm``. Per-tensor clipping
+still acts on each critic's own weight matrix (the slices ``W[0]`` and ``W[1]``), so the
+semantics are exactly those of two separate critic networks.
+
+Measured cost of one :meth:`TD3.update` (study preset, batch 512, hidden (64, 32), obs_dim 8,
+act_dim 2, float32, CPU, torch 2.13 CPU build, 1 intra-op thread, IS weights given; median over
+300 updates, half of them with the actor update): 2.6 to 3.2 ms on the development machine's
+2-core container across repeated runs (2 threads: same). ``python -m controllers.td3``
+reproduces the measurement. The issue quotes about 4.5 ms for plain eager PyTorch (not measured
+here on the same machine, so not a like-for-like comparison). Adam dominates (~25 %, the
+per-tensor update of 18 tensors); ``foreach=True`` / ``fused=True`` Adam made no measurable
+difference on this CPU, so torch's default is kept.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+
+_TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    """Every TD3 hyperparameter. Defaults = the study's values (:meth:`study`).
+
+    The study's values are those of the tool it used and match MathWorks' ``rlTD3Agent``
+    example one for one; the issue lists them and fixes their semantics. A diagram's
+    ``training:`` section and the CLI override fields through :meth:`with_overrides`.
+    """
+
+    # -- reproducibility ---------------------------------------------------------------------
+    seed: int = 0
+    """Seeds network initialisation and both noise generators (the study used ``rng(0)``)."""
+
+    # -- networks ----------------------------------------------------------------------------
+    hidden: tuple[int, ...] = (64, 32)
+    """Hidden layer widths of the actor and of each critic (ReLU). (64, 32): the study's
+    networks. The actor ends in tanh (actions in [-1, 1]); each critic takes concat(s, a) and
+    ends in one linear output. Weights Glorot-uniform, biases zero (issue; MathWorks' default
+    initialisation of fully connected layers)."""
+
+    # -- optimisation ------------------------------------------------------------------------
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor (study: 1e-3)."""
+    critic_lr: float = 1e-4
+    """Adam learning rate of the critics (study: 1e-4)."""
+    grad_clip: float | None = 1.0
+    """Gradient threshold: each parameter tensor's gradient is clipped to this l2 norm
+    separately (study: 1, MathWorks' GradientThreshold with the l2norm method). None: off."""
+    weight_decay: float = 1e-3
+    """L2 factor, given to ``torch.optim.Adam(weight_decay=...)`` (L2 in the gradient, not
+    AdamW) for actor and critics (study: MathWorks' L2RegularizationFactor 1e-3)."""
+    decay_biases: bool = True
+    """Whether the L2 factor also applies to bias vectors (the issue applies Adam's weight
+    decay to all parameters; MathWorks' layers default to BiasL2Factor = 0, i.e. False)."""
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    """Adam's (beta1, beta2): torch's and MathWorks' defaults."""
+    adam_eps: float = 1e-8
+    """Adam's epsilon: torch's and MathWorks' default."""
+
+    # -- TD targets --------------------------------------------------------------------------
+    gamma: float = 0.995
+    """Discount factor (study: 0.995)."""
+    tau: float = 0.005
+    """Soft target update factor (study: 0.005)."""
+    target_update_every: int = 10
+    """Soft-update the targets every this many AGENT steps (study: 10, MathWorks'
+    TargetUpdateFrequency), counted by :meth:`TD3.step`, independent of ``policy_delay``."""
+    target_update_on: str = "agent_steps"
+    """"agent_steps" (the study: every ``target_update_every`` agent steps) or
+    "policy_update" (the authors' code: right after each delayed actor update)."""
+    policy_delay: int = 2
+    """The actor (and, for "policy_update", the targets) update every this many critic updates
+    (study and authors: 2)."""
+    smooth_std: float = 0.1
+    """Initial std of the target-policy smoothing noise (study: 0.1)."""
+    smooth_std_decay: float = 1e-4
+    """Smoothing std multiplied by (1 - this) at each agent step (study: 1e-4)."""
+    smooth_std_min: float = 0.0
+    """Floor of the smoothing std (the issue gives none; 0 = no floor)."""
+    smooth_clip: float = 0.5
+    """Smoothing noise clipped to [-smooth_clip, smooth_clip] (study: 0.5)."""
+
+    # -- exploration -------------------------------------------------------------------------
+    explore_std: float = 0.05
+    """Initial std of the Gaussian exploration noise, actions in [-1, 1] (study: 0.05)."""
+    explore_std_decay: float = 2e-4
+    """Exploration std multiplied by (1 - this) at each agent step (study: 2e-4)."""
+    explore_std_min: float = 0.001
+    """Floor of the exploration std (study: 0.001)."""
+
+    # -- replay and schedule (used by the training loop) -------------------------------------
+    buffer_size: int = 1_000_000
+    """Replay capacity in transitions (study: 1e6)."""
+    batch_size: int = 512
+    """Mini-batch size (study: 512)."""
+    learning_starts: int = 512
+    """Updates begin once the buffer holds this many transitions (study: one mini-batch,
+    MathWorks' behaviour of learning as soon as a mini-batch is available)."""
+    updates_per_step: int = 1
+    """Calls of :meth:`TD3.update` per agent step once learning has started (study: 1)."""
+
+    device: str = "cpu"
+    """torch device of the networks."""
+
+    def __post_init__(self) -> None:
+        hidden = tuple(int(h) for h in self.hidden)
+        object.__setattr__(self, "hidden", hidden)
+        object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
+        if not hidden or any(h <= 0 for h in hidden):
+            raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
+        checks = {
+            "actor_lr": self.actor_lr > 0, "critic_lr": self.critic_lr > 0,
+            "grad_clip": self.grad_clip is None or self.grad_clip > 0,
+            "weight_decay": self.weight_decay >= 0, "gamma": 0 <= self.gamma <= 1,
+            "tau": 0 < self.tau <= 1, "target_update_every": self.target_update_every >= 1,
+            "policy_delay": self.policy_delay >= 1, "smooth_std": self.smooth_std >= 0,
+            "smooth_std_decay": 0 <= self.smooth_std_decay < 1,
+            "smooth_std_min": self.smooth_std_min >= 0, "smooth_clip": self.smooth_clip >= 0,
+            "explore_std": self.explore_std >= 0,
+            "explore_std_decay": 0 <= self.explore_std_decay < 1,
+            "explore_std_min": self.explore_std_min >= 0, "buffer_size": self.buffer_size >= 1,
+            "batch_size": self.batch_size >= 1, "learning_starts": self.learning_starts >= 0,
+            "updates_per_step": self.updates_per_step >= 0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError("invalid TD3Config value(s): "
+                             + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad))
+        if self.target_update_on not in _TARGET_UPDATE_MODES:
+            raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
+                             f"got {self.target_update_on!r}")
+
+    @classmethod
+    def study(cls) -> "TD3Config":
+        """The study's hyperparameters (= the defaults; MathWorks rlTD3Agent example values)."""
+        return cls()
+
+    @classmethod
+    def authors(cls) -> "TD3Config":
+        """The TD3 authors' defaults (Fujimoto et al. 2018 and their reference code):
+        Adam 3e-4 for actor and critics, no weight decay, no gradient clipping, gamma 0.99,
+        batch 256, tau 0.005 applied with each delayed policy update (policy delay 2),
+        exploration std 0.1 constant, smoothing std 0.2 constant clipped at 0.5, hidden
+        (256, 256), 25e3 start steps (their start steps act uniformly at random; here it is
+        only the point where updates begin), 1e6 buffer."""
+        return cls(
+            hidden=(256, 256), actor_lr=3e-4, critic_lr=3e-4, grad_clip=None, weight_decay=0.0,
+            gamma=0.99, tau=0.005, target_update_every=1, target_update_on="policy_update",
+            policy_delay=2, smooth_std=0.2, smooth_std_decay=0.0, smooth_std_min=0.0,
+            smooth_clip=0.5, explore_std=0.1, explore_std_decay=0.0, explore_std_min=0.0,
+            buffer_size=1_000_000, batch_size=256, learning_starts=25_000, updates_per_step=1,
+        )
+
+    @classmethod
+    def preset(cls, name: str) -> "TD3Config":
+        """``"study"`` or ``"authors"``."""
+        presets = {"study": cls.study, "authors": cls.authors}
+        if name not in presets:
+            raise ValueError(f"unknown TD3 preset {name!r}; choose from {sorted(presets)}")
+        return presets[name]()
+
+    def with_overrides(self, overrides: Mapping[str, Any] | None) -> "TD3Config":
+        """A copy with the given fields replaced (a diagram's ``training:`` section, CLI
+        ``key=value`` pairs). An unknown key raises ValueError naming it and close matches."""
+        if not overrides:
+            return self
+        names = [f.name for f in dataclasses.fields(self)]
+        for key in overrides:
+            if key not in names:
+                close = difflib.get_close_matches(str(key), names, n=3, cutoff=0.5)
+                hint = f"; did you mean {', '.join(close)}?" if close else ""
+                raise ValueError(f"unknown TD3 hyperparameter {key!r}{hint}")
+        return dataclasses.replace(self, **dict(overrides))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# ---------------------------------------------------------------------------------------------
+# Networks
+# ---------------------------------------------------------------------------------------------
+
+def _glorot_(weight: torch.Tensor, fan_in: int, fan_out: int, gen: torch.Generator) -> None:
+    bound = math.sqrt(6.0 / (fan_in + fan_out))
+    with torch.no_grad():
+        weight.uniform_(-bound, bound, generator=gen)
+
+
+def make_actor(obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+               gen: torch.Generator) -> nn.Sequential:
+    """Actor MLP ``obs -> [Linear, ReLU]* -> Linear -> Tanh`` (actions in [-1, 1]), Glorot-uniform
+    weights and zero biases. An ``nn.Sequential``, so :func:`controllers.policy.from_torch`
+    exports it as-is."""
+    sizes = (obs_dim, *hidden, act_dim)
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        lin = nn.Linear(n_in, n_out)
+        _glorot_(lin.weight, n_in, n_out, gen)
+        nn.init.zeros_(lin.bias)
+        layers += [lin, nn.ReLU() if i < len(sizes) - 2 else nn.Tanh()]
+    return nn.Sequential(*layers)
+
+
+class TwinCritic(nn.Module):
+    """Two independent critics Q_k(s, a), k = 0, 1, evaluated in one fused forward.
+
+    Layer ``l`` holds ``weight_l`` of shape (2, fan_in, fan_out) and ``bias_l`` (2, 1, fan_out);
+    slice ``[k]`` belongs to critic ``k`` only. Each slice is Glorot-uniform initialised with its
+    own fans; biases zero.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+                 gen: torch.Generator) -> None:
+        super().__init__()
+        sizes = (obs_dim + act_dim, *hidden, 1)
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+            w = torch.empty(2, n_in, n_out)
+            for k in range(2):
+                _glorot_(w[k], n_in, n_out, gen)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(2, 1, n_out)))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """(B, obs_dim), (B, act_dim) -> (2, B): both critics' values."""
+        x = torch.cat((obs, act), dim=-1).expand(2, -1, -1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < last:
+                x = torch.relu(x)
+        return x.squeeze(-1)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """(B,) values of the first critic only (the actor's objective)."""
+        x = torch.cat((obs, act), dim=-1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.addmm(b[0], x, w[0])
+            if i < last:
+                x = torch.relu(x)
+        return x.squeeze(-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------------------------
+
+def clip_grad_per_tensor_(grads: list[torch.Tensor], max_norm: float) -> None:
+    """Clip each gradient tensor to l2 norm ``max_norm`` on its own, in place.
+
+    Same coefficient as ``torch.nn.utils.clip_grad_norm_(p, max_norm)`` called once per tensor
+    (``min(1, max_norm / (norm + 1e-6))``), computed for all tensors with two foreach kernels."""
+    norms = torch._foreach_norm(grads)
+    coefs = [torch.clamp(max_norm / (n + 1e-6), max=1.0) for n in norms]
+    torch._foreach_mul_(grads, coefs)
+
+
+def _clip_critic_grads_(critic: TwinCritic, max_norm: float) -> None:
+    """Per-tensor clipping of the twin critic: the tensors are the slices W[k], b[k] of each
+    stacked parameter, i.e. exactly the parameter tensors of two separate critic networks."""
+    grads = [s for p in critic.parameters() if p.grad is not None for s in p.grad.unbind(0)]
+    clip_grad_per_tensor_(grads, max_norm)
+
+
+def _param_groups(module: nn.Module, weight_decay: float, decay_biases: bool) -> list[dict]:
+    weights, biases = [], []
+    for name, p in module.named_parameters():
+        (biases if "bias" in name else weights).append(p)
+    return [{"params": weights, "weight_decay": weight_decay},
+            {"params": biases, "weight_decay": weight_decay if decay_biases else 0.0}]
+
+
+def _as_f32(x: Any, device: torch.device) -> torch.Tensor:
+    if isinstance(x, torch.Tensor):
+        return x.to(device=device, dtype=torch.float32)
+    return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
+
+
+def _field(batch: Any, name: str) -> Any:
+    return batch[name] if isinstance(batch, Mapping) else getattr(batch, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Agent
+# ---------------------------------------------------------------------------------------------
+
+class TD3:
+    """The TD3 agent: networks, targets, optimisers, noise schedules and counters.
+
+    Counters (all saved by :meth:`state_dict`): ``agent_steps`` (calls of :meth:`step`),
+    ``critic_updates`` (calls of :meth:`update`), ``actor_updates``, ``target_updates``.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, config: TD3Config | None = None) -> None:
+        self.cfg = cfg = config if config is not None else TD3Config.study()
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.device = torch.device(cfg.device)
+
+        # seeds: one torch generator for initialisation then target smoothing noise, one numpy
+        # generator for the exploration noise (act() works in numpy)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.np_rng = np.random.default_rng(cfg.seed)
+
+        self.actor = make_actor(self.obs_dim, self.act_dim, cfg.hidden, self.gen).to(self.device)
+        self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, self.gen).to(self.device)
+        self.actor_target = make_actor(self.obs_dim, self.act_dim, cfg.hidden,
+                                       torch.Generator()).to(self.device)
+        self.critic_target = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden,
+                                        torch.Generator()).to(self.device)
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
+            p.requires_grad_(False)
+
+        self.actor_opt = torch.optim.Adam(
+            _param_groups(self.actor, cfg.weight_decay, cfg.decay_biases), lr=cfg.actor_lr,
+            betas=cfg.adam_betas, eps=cfg.adam_eps)
+        self.critic_opt = torch.optim.Adam(
+            _param_groups(self.critic, cfg.weight_decay, cfg.decay_biases), lr=cfg.critic_lr,
+            betas=cfg.adam_betas, eps=cfg.adam_eps)
+
+        self._actor_params = list(self.actor.parameters())
+        self._critic_params = list(self.critic.parameters())
+        self._online = [*self._actor_params, *self._critic_params]
+        self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
+
+        self.explore_std = float(cfg.explore_std)
+        self.smooth_std = float(cfg.smooth_std)
+        self.agent_steps = 0
+        self.critic_updates = 0
+        self.actor_updates = 0
+        self.target_updates = 0
+
+    # -- acting ------------------------------------------------------------------------------
+
+    def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        """Action(s) in [-1, 1] for ``obs`` of shape (obs_dim,) or (N, obs_dim), float64.
+
+        ``explore=True`` adds N(0, explore_std^2) noise (the current, decayed std) and clips to
+        [-1, 1]; ``explore=False`` is the deterministic policy. Does not advance any counter."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        with torch.no_grad():
+            a = self.actor(x).cpu().numpy().astype(np.float64)
+        if explore and self.explore_std > 0:
+            a = np.clip(a + self.explore_std * self.np_rng.standard_normal(a.shape), -1.0, 1.0)
+        return a
+
+    # -- one agent step ----------------------------------------------------------------------
+
+    def step(self) -> bool:
+        """Advance one agent step (call once per environment transition, after its updates):
+        decay both noise stds, and with ``target_update_on == "agent_steps"`` soft-update the
+        targets every ``target_update_every`` agent steps once learning has started.
+        Returns whether the targets were updated."""
+        cfg = self.cfg
+        self.agent_steps += 1
+        self.explore_std = max(self.explore_std * (1.0 - cfg.explore_std_decay),
+                               cfg.explore_std_min)
+        self.smooth_std = max(self.smooth_std * (1.0 - cfg.smooth_std_decay), cfg.smooth_std_min)
+        if (cfg.target_update_on == "agent_steps" and self.critic_updates > 0
+                and self.agent_steps % cfg.target_update_every == 0):
+            self.soft_update()
+            return True
+        return False
+
+    def soft_update(self) -> None:
+        """theta_targ <- theta_targ + tau (theta - theta_targ) for all target parameters."""
+        with torch.no_grad():
+            torch._foreach_lerp_(self._targets, self._online, self.cfg.tau)
+        self.target_updates += 1
+
+    # -- one learning update -----------------------------------------------------------------
+
+    def update(self, batch: Any, is_weights: np.ndarray | None = None) -> dict[str, Any]:
+        """One critic update, and an actor update every ``policy_delay``-th call.
+
+        ``batch``: an object or mapping with ``obs`` (M, obs_dim), ``action`` (M, act_dim),
+        ``reward`` (M,), ``next_obs`` (M, obs_dim), ``terminated`` (M,) (1 = no bootstrap; a
+        time-limit end is a truncation and must be 0), e.g. a
+        :class:`controllers.replay.ReplayBatch`. ``is_weights``: (M,) importance-sampling
+        weights or None (uniform replay).
+
+        Returns ``critic_loss`` (float, L_1 + L_2), ``actor_loss`` (float, NaN when the actor
+        was not updated), ``actor_updated`` (bool), ``q_mean`` (mean of Q1), and ``td_abs``:
+        (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities."""
+        cfg, dev = self.cfg, self.device
+        obs = _as_f32(_field(batch, "obs"), dev)
+        act = _as_f32(_field(batch, "action"), dev)
+        rew = _as_f32(_field(batch, "reward"), dev).reshape(-1)
+        next_obs = _as_f32(_field(batch, "next_obs"), dev)
+        not_done = 1.0 - _as_f32(_field(batch, "terminated"), dev).reshape(-1)
+
+        # TD target with target-policy smoothing and clipped double Q
+        with torch.no_grad():
+            noise = torch.randn(act.shape, generator=self.gen).to(dev)
+            noise = (noise * self.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
+            next_act = (self.actor_target(next_obs) + noise).clamp_(-1.0, 1.0)
+            q_next = self.critic_target(next_obs, next_act).amin(dim=0)
+            y = rew + cfg.gamma * not_done * q_next
+
+        # critic update: both critics in one fused forward, per-critic loss 1/(2M) sum w delta^2
+        q = self.critic(obs, act)                                    # (2, M)
+        delta = q - y
+        sq = delta.square()
+        if is_weights is not None:
+            sq = sq * _as_f32(is_weights, dev).reshape(1, -1)
+        critic_loss = 0.5 * sq.mean(dim=1).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        if cfg.grad_clip is not None:
+            _clip_critic_grads_(self.critic, cfg.grad_clip)
+        self.critic_opt.step()
+        self.critic_updates += 1
+
+        # delayed actor update: maximise Q1(s, pi(s)); gradients w.r.t. the actor only
+        actor_loss_value = float("nan")
+        actor_updated = self.critic_updates % cfg.policy_delay == 0
+        if actor_updated:
+            actor_loss = -self.critic.q1(obs, self.actor(obs)).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward(inputs=self._actor_params)
+            if cfg.grad_clip is not None:
+                clip_grad_per_tensor_([p.grad for p in self._actor_params], cfg.grad_clip)
+            self.actor_opt.step()
+            self.actor_updates += 1
+            actor_loss_value = actor_loss.item()
+            if cfg.target_update_on == "policy_update":
+                self.soft_update()
+
+        with torch.no_grad():
+            td_abs = delta.detach().abs().amax(dim=0).cpu().numpy()
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss_value,
+                "actor_updated": actor_updated, "q_mean": q[0].mean().item(), "td_abs": td_abs}
+
+    # -- checkpointing -----------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed for an exact resume: networks, targets, optimisers, noise stds,
+        counters, both RNG states, and the configuration (for checking)."""
+        return {
+            "config": self.cfg.to_dict(),
+            "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "explore_std": self.explore_std, "smooth_std": self.smooth_std,
+            "agent_steps": self.agent_steps, "critic_updates": self.critic_updates,
+            "actor_updates": self.actor_updates, "target_updates": self.target_updates,
+            "torch_rng": self.gen.get_state(), "np_rng": self.np_rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict` output into an agent built with the same dimensions and
+        network sizes (the configuration of ``self`` is kept; a differing hidden size or
+        dimension raises)."""
+        if (state["obs_dim"], state["act_dim"]) != (self.obs_dim, self.act_dim):
+            raise ValueError(f"checkpoint is for obs_dim/act_dim {state['obs_dim']}/"
+                             f"{state['act_dim']}, agent has {self.obs_dim}/{self.act_dim}")
+        if tuple(state["config"]["hidden"]) != self.cfg.hidden:
+            raise ValueError(f"checkpoint hidden {tuple(state['config']['hidden'])} != "
+                             f"{self.cfg.hidden}")
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.explore_std = float(state["explore_std"])
+        self.smooth_std = float(state["smooth_std"])
+        self.agent_steps = int(state["agent_steps"])
+        self.critic_updates = int(state["critic_updates"])
+        self.actor_updates = int(state["actor_updates"])
+        self.target_updates = int(state["target_updates"])
+        self.gen.set_state(state["torch_rng"])
+        self.np_rng.bit_generator.state = state["np_rng"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Timing (python -m controllers.td3)
+# ---------------------------------------------------------------------------------------------
+
+def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_dim: int = 8,
+                act_dim: int = 2, n: int = 300, threads: int | None = 1) -> float:
+    """Median seconds per :meth:`TD3.update` on random data (study preset otherwise)."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(
+        {"batch_size": batch_size, "hidden": hidden}))
+    rng = np.random.default_rng(0)
+    batch = {"obs": rng.standard_normal((batch_size, obs_dim)),
+             "action": rng.uniform(-1, 1, (batch_size, act_dim)),
+             "reward": rng.standard_normal(batch_size),
+             "next_obs": rng.standard_normal((batch_size, obs_dim)),
+             "terminated": np.zeros(batch_size)}
+    w = rng.uniform(0.1, 1, batch_size)
+    for _ in range(30):
+        agent.update(batch, w)
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        agent.update(batch, w)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(f"TD3.update, batch 512, hidden (64, 32): {time_update() * 1e3:.3f} ms (median)")

@@ -54,7 +54,8 @@ class Param:
     """A block parameter declaration.
 
     kind: ``float``, ``int``, ``bool``, ``vector`` (1-D floats, a scalar is taken as length 1),
-    ``matrix`` (2-D floats), ``str`` or ``choice`` (one of ``choices``).
+    ``matrix`` (2-D floats), ``str``, ``choice`` (one of ``choices``) or ``path`` (a file name,
+    relative to the diagram file that gives it).
     ``structural`` parameters shape the compiled code (port counts, widths, table sizes);
     every other numeric parameter can be changed after compilation.
     """
@@ -113,7 +114,7 @@ class Param:
                 if arr is None or arr.ndim != 2:
                     raise ParamError(f"parameter '{name}' must be a matrix (a list of rows), got {_show(value)}")
                 return arr
-            if kind in ("str", "choice"):
+            if kind in ("str", "choice", "path"):
                 if not isinstance(value, str):
                     raise ParamError(f"parameter '{name}' must be a string, got {_show(value)}")
                 if self.choices and value not in self.choices:
@@ -263,7 +264,7 @@ class Block:
         in declaration order, vectors and matrices flattened (row-major)."""
         parts = []
         for pname, spec in self.params.items():
-            if spec.kind in ("str", "choice") or spec.structural:
+            if spec.kind in ("str", "choice", "path") or spec.structural:
                 continue
             parts.append(np.atleast_1d(np.asarray(self.values[pname], dtype=float)).ravel())
         return np.concatenate(parts) if parts else np.zeros(0)

@@ -631,7 +631,7 @@ def _check_size(value: Any, loc: Location, what: str) -> Any:
 
 def _resolve(raw: Any, names: dict[str, Any], loc: Location, what: str, kind: str = "float") -> Any:
     """Turn a raw YAML value into a number, list or string, evaluating expressions."""
-    if kind in ("str", "choice"):
+    if kind in ("str", "choice", "path"):
         return raw
     if isinstance(raw, str):
         try:
@@ -688,6 +688,10 @@ def _evaluate_blocks(model: Model, overrides: dict[str, Any]) -> dict[str, dict[
                 kind = spec.cls.params[pname].kind
                 given[pname] = _resolve(raw, names, Location("--set"),
                                         f"block '{path}' ({spec.cls.type_name}): parameter '{pname}'", kind)
+        for pname, pspec in spec.cls.params.items():
+            # a 'path' parameter names a file relative to the diagram file that sets it
+            if pspec.kind == "path" and isinstance(given.get(pname), str) and not os.path.isabs(given[pname]):
+                given[pname] = os.path.join(os.path.dirname(os.path.abspath(spec.scope.file)), given[pname])
         try:
             try:
                 out[path] = coerce_values(spec.cls, given)

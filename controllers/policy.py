@@ -364,17 +364,17 @@ def unpack(p: np.ndarray, layer_sizes: Sequence[int], **metadata: Any) -> Policy
 def mlp_forward(p: np.ndarray, sizes: np.ndarray, obs: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     """action = offset + scale * tanh(MLP((obs - mean) / max(std, STD_FLOOR))), written to ``out``.
 
-    ``p`` is :func:`pack`'s vector, ``sizes`` the int64 layer sizes, ``obs`` has sizes[0]
+    ``p`` is :func:`pack`'s vector, ``sizes`` the layer sizes (int64, or floats holding integers), ``obs`` has sizes[0]
     entries, ``out`` sizes[-1]; ``work`` is scratch of at least 2 * max(sizes) entries.
     Allocates nothing; no checks (the caller validates lengths once, at compile time).
     """
     n_layers = sizes.shape[0] - 1
-    n_in = sizes[0]
-    n_out = sizes[n_layers]
+    n_in = int(sizes[0])           # int(): ``sizes`` may also be a float view of a packed vector
+    n_out = int(sizes[n_layers])
     width = 0
     for k in range(n_layers + 1):
-        if sizes[k] > width:
-            width = sizes[k]
+        if int(sizes[k]) > width:
+            width = int(sizes[k])
     use_tanh = p[0] != 0.0
     mean0 = 1
     std0 = mean0 + n_in
@@ -389,8 +389,8 @@ def mlp_forward(p: np.ndarray, sizes: np.ndarray, obs: np.ndarray, out: np.ndarr
             s = STD_FLOOR
         work[cur + j] = (obs[j] - p[mean0 + j]) / s
     for k in range(n_layers):
-        n_i = sizes[k]
-        n_o = sizes[k + 1]
+        n_i = int(sizes[k])
+        n_o = int(sizes[k + 1])
         bias0 = pos + n_o * n_i
         last = k == n_layers - 1
         for i in range(n_o):

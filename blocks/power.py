@@ -135,6 +135,16 @@ def _conduction(i: float, e: float, udc: float) -> float:
     return 0.0
 
 
+@numba.njit(cache=True, nogil=True)
+def _blocked(s: float, i: float, e: float, udc: float) -> tuple[float, float]:
+    """(u_ab, i_dc) of a bridge with its pulses blocked and conduction sign ``s``: conducting while
+    s·i > 0; otherwise off (not conducting, or the current reached zero within the step), the
+    terminal voltage following e within ±u_dc."""
+    if s * i > 0.0:
+        return s * udc, s * i
+    return min(max(e, -udc), udc), 0.0
+
+
 @register
 class HBridge(Block):
     """Single-phase H-bridge (4-quadrant converter) with antiparallel diodes, ideal switches.
@@ -196,13 +206,7 @@ class HBridge(Block):
             y[1] = s * i
             y[2] = 0.0
         else:
-            s = z[0]
-            if s * i > 0.0:
-                y[0] = s * udc
-                y[1] = s * i
-            else:           # not conducting, or the current reached zero within the step
-                y[0] = min(max(u[4], -udc), udc)
-                y[1] = 0.0
+            y[0], y[1] = _blocked(z[0], i, u[4], udc)
             y[2] = 1.0
 
     @staticmethod
@@ -227,8 +231,9 @@ class AveragedHBridge(Block):
     | diode | out | 1 | | 1 while the pulses are blocked |
 
     Equations: released: u_ab = m·u_dc, i_dc = m·i (m clipped to [−1, 1]); blocked: as
-    ``power.HBridge`` (conduction sign held over each base step). It has the same ports as the PWM and the bridge together (``m`` in place
-    of the gates), so a diagram switches between the two models by swapping one subsystem.
+    ``power.HBridge`` (conduction sign held over each base step). It has the same ports as the
+    PWM and the bridge together (``m`` in place of the gates), so a diagram switches between the
+    two models by swapping one subsystem.
     """
 
     type_name = "power.AveragedHBridge"
@@ -258,13 +263,7 @@ class AveragedHBridge(Block):
             y[1] = m * i
             y[2] = 0.0
         else:
-            s = z[0]
-            if s * i > 0.0:
-                y[0] = s * udc
-                y[1] = s * i
-            else:
-                y[0] = min(max(u[3], -udc), udc)
-                y[1] = 0.0
+            y[0], y[1] = _blocked(z[0], i, u[3], udc)
             y[2] = 1.0
 
     @staticmethod

@@ -14,6 +14,8 @@ import numpy as np
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError
 from blocksim.registry import register
 
+from .discrete import _period
+
 
 def _sections(values: dict) -> tuple[np.ndarray, np.ndarray]:
     a = np.atleast_1d(np.asarray(values["dead_start_s"], dtype=float))
@@ -162,11 +164,8 @@ class NeutralSectionSequencer(Block):
     def pack(self):
         v = self.values
         a, b = _sections(v)
-        if self.period_s <= 0.0 or not math.isfinite(self.period_s):
-            raise ParamError("block type 'supply.NeutralSectionSequencer' needs a discrete sample period "
-                             "(set 'sample_time')")
         head = [v["udc_ref_v"], v["ramp_down_s"], v["open_lead_s"], v["close_delay_s"], v["lock_eps"],
-                v["lock_time_s"], v["udc_ramp_v_s"], v["load_ramp_s"], self.period_s, float(a.size)]
+                v["lock_time_s"], v["udc_ramp_v_s"], v["load_ramp_s"], _period(self), float(a.size)]
         return np.concatenate([head, a, b])
 
     def initial_z(self, seed):

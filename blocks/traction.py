@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError
@@ -29,6 +30,37 @@ from blocksim.registry import register
 G_M_S2 = 9.81
 
 _SCALE_MODES = ("limit", "product")
+
+
+@numba.njit(cache=True, nogil=True)
+def _forces(v_state: float, speed_ref_kmh: float, gradient_permille: float, power_scale: float,
+            line_kv: float, p: np.ndarray) -> tuple[float, float, float, float, float]:
+    """(v, F_e, F_demand, R(v), F_grade) of TrainModel: the speed (m/s, ≥ 0), the applied electric
+    force within the force and power limits, the driver's demand, the running resistance and
+    the gradient force. ``p`` as TrainModel.pack()."""
+    v = max(v_state, 0.0)
+    v_ref = max(speed_ref_kmh, 0.0) / 3.6
+    s = min(max(power_scale, 0.0), 1.0)
+    d = min(max(line_kv, 0.0) / p[12], 1.0)
+    resist = p[2] + (p[3] + p[4] * v) * v
+    grade = p[1] * gradient_permille
+    demand = p[0] * p[11] * (v_ref - v) + resist + grade
+    sf = s
+    if p[14] != 0.0:
+        sf = 1.0
+    if demand >= 0.0:
+        fe = min(demand, sf * p[5])
+        plim = sf * d * p[7]
+        if fe * v > plim:
+            fe = plim / v
+    else:
+        fe = max(demand, -sf * p[6])
+        plim = sf * d * p[8]
+        if -fe * v > plim:
+            fe = -plim / v
+    if p[14] != 0.0:
+        fe = s * fe
+    return v, fe, demand, resist, grade
 
 
 @register
@@ -178,31 +210,10 @@ class TrainModel(Block):
         return np.array([float(self.values["v0_kmh"]) / 3.6])
 
     # p: see pack(); u = [speed_ref_kmh, gradient_permille, power_scale, line_kv]; x = [v (m/s)]
-    # output and derivative compute the same forces (kernels are pasted as source, so they
-    # cannot share a helper); tests check that the two agree.
+    # output and derivative share the force computation (_forces, a jitted helper).
     @staticmethod
     def output(t, x, z, u, p, y):
-        v = max(x[0], 0.0)
-        v_ref = max(u[0], 0.0) / 3.6
-        s = min(max(u[2], 0.0), 1.0)
-        d = min(max(u[3], 0.0) / p[12], 1.0)
-        resist = p[2] + (p[3] + p[4] * v) * v
-        demand = p[0] * p[11] * (v_ref - v) + resist + p[1] * u[1]
-        sf = s
-        if p[14] != 0.0:
-            sf = 1.0
-        if demand >= 0.0:
-            fe = min(demand, sf * p[5])
-            plim = sf * d * p[7]
-            if fe * v > plim:
-                fe = plim / v
-        else:
-            fe = max(demand, -sf * p[6])
-            plim = sf * d * p[8]
-            if -fe * v > plim:
-                fe = -plim / v
-        if p[14] != 0.0:
-            fe = s * fe
+        v, fe, demand, resist, grade = _forces(x[0], u[0], u[1], u[2], u[3], p)
         pw = fe * v
         if pw >= 0.0:
             y[0] = pw / (p[10] * p[9])
@@ -214,28 +225,7 @@ class TrainModel(Block):
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
-        v = max(x[0], 0.0)
-        v_ref = max(u[0], 0.0) / 3.6
-        s = min(max(u[2], 0.0), 1.0)
-        d = min(max(u[3], 0.0) / p[12], 1.0)
-        resist = p[2] + (p[3] + p[4] * v) * v
-        grade = p[1] * u[1]
-        demand = p[0] * p[11] * (v_ref - v) + resist + grade
-        sf = s
-        if p[14] != 0.0:
-            sf = 1.0
-        if demand >= 0.0:
-            fe = min(demand, sf * p[5])
-            plim = sf * d * p[7]
-            if fe * v > plim:
-                fe = plim / v
-        else:
-            fe = max(demand, -sf * p[6])
-            plim = sf * d * p[8]
-            if -fe * v > plim:
-                fe = -plim / v
-        if p[14] != 0.0:
-            fe = s * fe
+        v, fe, demand, resist, grade = _forces(x[0], u[0], u[1], u[2], u[3], p)
         ff = max(min(demand - fe, 0.0), -p[13])
         net = fe + ff - resist - grade
         if x[0] <= 0.0 and net < 0.0:

@@ -528,20 +528,21 @@ def _precompile_segments(module: ModuleType, path: str, mod_name: str, source: s
     than one core, and the segments are most of a large diagram's compile time. Any failure
     leaves the work to this process, as without workers."""
     import subprocess
-    segs = [(m.group(1), m.group(2).count(",")) for m in _SEGMENT_DEF.finditer(source)]
-    workers = min(compile_workers(), len(segs) // 2)
+    found = list(_SEGMENT_DEF.finditer(source))
+    workers = min(compile_workers(), len(found) // 2)
     if workers < 2:
         return
-    if _in_numba_cache(module, [name for name, _ in segs]):
+    if _in_numba_cache(module, [m.group(1) for m in found]):
         return                       # compiled before: numba loads them from its cache
-    sizes = {name: len(body) for name, body in
-             zip([m.group(1) for m in _SEGMENT_DEF.finditer(source)], re.split(_SEGMENT_DEF, source)[3::3])}
+    # (name, number of hit flags, size in characters up to the next segment)
+    segs = [(m.group(1), m.group(2).count(","), nxt - m.start())
+            for m, nxt in zip(found, [m.start() for m in found[1:]] + [len(source)])]
     shares: list[list[str]] = [[] for _ in range(workers)]
     load = [0] * workers
-    for name, flags in sorted(segs, key=lambda x: -sizes.get(x[0], 0)):   # largest first, to the least loaded
+    for name, flags, size in sorted(segs, key=lambda x: -x[2]):   # largest first, to the least loaded
         j = load.index(min(load))
         shares[j].append(f"{name}:{flags}")
-        load[j] += sizes.get(name, 1)
+        load[j] += size
     # the workers import what this process imports (blocksim, the block modules) from where it does
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p and os.path.isdir(p)))
     procs = []

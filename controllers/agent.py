@@ -12,6 +12,8 @@ import numpy as np
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
+from blocks.discrete import _period
+
 from .policy import Policy, mlp_forward, pack, work_length
 
 
@@ -72,9 +74,7 @@ class DRLAgent(Block):
         return {"action": int(self.policy.layer_sizes[-1]), "obs": 2 * self.n_err}
 
     def pack(self):
-        ts = float(self.period_s)
-        if not ts > 0.0:
-            raise ParamError("block type 'controllers.DRLAgent' needs a discrete sample period (set 'sample_time')")
+        ts = _period(self)
         sizes = np.asarray(self.policy.layer_sizes, dtype=float)
         return np.concatenate([[ts, float(self.values["integral_limit"]), float(sizes.size)], sizes,
                                pack(self.policy)])

@@ -1,4 +1,4 @@
-"""The ``blocksim`` command: run, check, blocks, plot, graph, golden and metrics.
+"""The ``blocksim`` command: run, train, compare, check, blocks, plot, graph, golden and metrics.
 
 A mistake in a diagram prints ``FILE:LINE:COL: error: ...`` and exits 2 (no traceback);
 a run stopped by Ctrl-C or SIGTERM keeps every flushed chunk in its HDF5 file and exits 130.
@@ -73,6 +73,61 @@ def report_metrics(path: str) -> None:
         print(f"{path}: warning: no metrics: {exc}", file=sys.stderr)
     except Exception as exc:   # noqa: BLE001 - a metrics bug must not turn a finished run into a failure
         print(f"{path}: warning: metrics failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from controllers.train import Trainer, parse_config_overrides
+    except ImportError as exc:
+        print(f"blocksim train needs the learn extra (torch): pip install -c constraints.txt -e \".[learn]\" "
+              f"({exc})", file=sys.stderr)
+        return EXIT_DIAGRAM
+    try:
+        td3 = parse_config_overrides(args.td3 or [])
+    except ValueError as exc:
+        print(f"blocksim train: error: {exc}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    out = args.out or os.path.join("runs", "train-" + os.path.splitext(os.path.basename(args.diagram))[0])
+    try:
+        trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
+                          td3_overrides=td3, overrides=_overrides(args.set),
+                          prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward)
+        if args.resume:
+            trainer.load_checkpoint(args.resume)
+    except ValueError as exc:
+        print(f"{args.diagram}: error: {exc}", file=sys.stderr)
+        return EXIT_DIAGRAM
+    print(f"training {trainer.spec.agent} of {args.diagram}: {trainer.spec.episodes} episodes of "
+          f"{trainer.stop_time:g} s ({trainer.agent_steps_per_episode} agent steps), seed {trainer.seed}, "
+          f"{'prioritized' if trainer.spec.prioritized else 'uniform'} replay; output in {out}")
+    try:
+        curves = trainer.train(progress=not args.no_progress, log=print)
+    except KeyboardInterrupt:
+        print(f"blocksim: training interrupted after {trainer.episode_index} episodes; continue with "
+              f"--resume {os.path.join(out, 'checkpoint.pt')}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    last = curves[-1] if curves else None
+    if last:
+        print(f"done: {len(curves)} episodes, last reward {last['reward']:.2f}; policy {os.path.join(out, 'policy.npz')}, "
+              f"curves {os.path.join(out, 'training.csv')} / training.h5 / training.png")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from blocksim.compare import format_table, plot_overlay, run_compare
+    from blocksim.metrics import MetricsError
+    try:
+        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=_overrides(args.set))
+    except MetricsError as exc:
+        print(f"blocksim compare: error: {exc}", file=sys.stderr)
+        return EXIT_MISMATCH
+    scen = rows[0]["scenario"] if rows else ""
+    print(f"scenario: {scen}" + (f", seed {args.seed}" if args.seed is not None else ""))
+    print(format_table(rows, markdown=args.markdown))
+    png = args.output or os.path.join(args.out, f"compare-{scen}.png")
+    plot_overlay(rows, png, title=f"scenario {scen}")
+    print(f"figure: {png}; logs: " + ", ".join(r["h5"] for r in rows))
+    return 0
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
@@ -200,6 +255,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("train", help="train the diagram's DRL agent block with TD3 (its 'training' section)")
+    p.add_argument("diagram")
+    p.add_argument("--episodes", type=int, help="episodes (default: the training section's)")
+    p.add_argument("--seed", type=int, help="seed of the networks, the noise and the scenario draws (default 0)")
+    p.add_argument("--out", help="output folder (default runs/train-DIAGRAM)")
+    p.add_argument("--resume", metavar="CHECKPOINT", help="continue from a checkpoint.pt of the same run")
+    p.add_argument("--td3", action="append", metavar="KEY=VALUE", help="override a TD3Config field; repeatable")
+    p.add_argument("--per", choices=["on", "off"], help="prioritized replay on or off (default: the diagram's)")
+    p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("compare", help="run several diagrams on one scenario: one metrics table, one overlay figure")
+    p.add_argument("diagrams", nargs="+", metavar="DIAGRAM")
+    p.add_argument("--out", default=os.path.join("runs", "compare"), help="folder of the logs (default runs/compare)")
+    p.add_argument("-o", "--output", help="PNG path (default OUT/compare-SCENARIO.png)")
+    p.add_argument("--seed", type=int, help="seed of the scenario's random draws (default: its own)")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    add_set(p)
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("check", help="validate a diagram and print its sorted schedule")
     p.add_argument("diagram")

@@ -22,7 +22,7 @@ from .yamlio import MarkedDict, key_loc, load_yaml_file, load_yaml_text, loc_of,
 
 FORMAT_VERSIONS = (1,)
 TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
-            "ports", "imports", "seed", "scenario", "metrics")
+            "ports", "imports", "seed", "scenario", "metrics", "training", "environment")
 SCENARIO_KEYS = ("blocksim_scenario", "name", "description", "stop_time", "parameters", "segments", "metrics",
                  "seed", "random")
 RANDOM_KINDS = ("uniform", "choice")
@@ -113,6 +113,7 @@ class Model:
     metrics: dict[str, Any] = field(default_factory=dict)     # the 'metrics' section, scenario merged
     scenario: dict[str, Any] | None = None                    # name, file, description of the scenario
     overrides: dict[str, Any] = field(default_factory=dict)   # the overrides given to load(), used by compile()
+    sections: dict[str, Any] = field(default_factory=dict)    # 'training' and 'environment', as parsed (with locations)
 
     # -- parameters ------------------------------------------------------------------------
     def parameter_names(self) -> list[str]:
@@ -345,6 +346,7 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
                                                                            "random")})
     _evaluate_blocks(model, overrides or {})   # every parameter error is reported at load time
     model.overrides = dict(overrides or {})
+    model.sections = {key: root[key] for key in ("training", "environment") if key in root}
     return model
 
 

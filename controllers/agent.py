@@ -1,7 +1,6 @@
-"""The DRL agent as a block: observation, normalisation, policy and action scaling evaluated
-inside the compiled schedule from the policy's weight arrays (no torch call per step).
-
-The training hook (exploration noise, transition recording) is not part of this block yet.
+"""The DRL agent and its reward as blocks: observation, normalisation, policy and action scaling
+evaluated inside the compiled schedule from the policy's weight arrays (no torch call per step),
+with the training hook's half that lives in the loop (exploration noise, transition recording).
 """
 from __future__ import annotations
 
@@ -14,34 +13,59 @@ from blocksim.registry import register
 
 from blocks.discrete import _period
 
-from .policy import Policy, mlp_forward, pack, work_length
+from .policy import Policy, mlp_forward, pack, packed_length, work_length
+from .reward import shaped_weights
+
+#: Values of the agent's ``mode`` parameter (packed as their index).
+AGENT_MODES = ("policy", "explore", "external")
+
+#: Fixed part of the agent's parameter vector, before the layer sizes.
+_P_HEAD = 7
 
 
 @register
 class DRLAgent(Block):
-    """Deterministic policy of a trained agent, acting at the block's sample period.
+    """Policy of a (trained or training) agent, acting at the block's sample period.
 
     | port | direction | width | feedthrough | description |
     |---|---|---|---|---|
     | error | in | n | yes | the controlled errors (reference − measurement), in the units the policy was trained on |
+    | extra | in | k | yes | only with ``n_extra`` = k > 0: further measurements appended to the observation |
+    | hold | in | 1 | yes | only with ``hold: level``: while > 0.5 the integrals are zero, the actions are zero and nothing is learnt |
+    | reward | in | 1 | no | only with ``record_steps`` > 0: the reward of arriving at this hit's observation |
     | action | out | m | | the scaled actions |
-    | obs | out | 2n | | the observation: the errors and their integrals |
+    | obs | out | 2n + k | | the observation: the errors, their integrals, the extra inputs |
 
     Equations: at each hit k, with T the sample period, the observation is
-    o(k) = [e(k), I(k)] with I(k+1) = clip(I(k) + T·e(k), −integral_limit, integral_limit),
-    I(0) = 0; the action is a = offset + scale·tanh(MLP((o − mean)/std)), the policy file's
-    network, normalisation and action scaling (``controllers/policy.py``). The policy's input
-    size must be 2n and its output size m; both are fixed when the diagram is compiled, while
-    the weights live in the parameter array (a trainer can rewrite them without recompiling).
+    o(k) = [e(k), I(k), x(k)] with I(k+1) = clip(I(k) + T·e(k), −integral_limit, integral_limit),
+    I(0) = 0; the normalised action is a(k) = tanh(MLP((o − mean)/std)) ∈ [−1, 1] (the policy
+    file's network and normalisation, ``controllers/policy.py``), and the output
+    offset + scale·a. ``mode`` (a number in the parameter array, so a trainer switches it
+    without recompiling): ``policy`` as above; ``explore`` a ← clip(a + n(k), −1, 1) with n(k)
+    the k-th row of the noise table the trainer writes before each chunk; ``external``
+    a = clip(a_ext, −1, 1) from the parameter array (how a Gymnasium environment acts).
+
+    Recording (``record_steps`` = C > 0): each hit appends the row [o(k), a(k), r(k), valid(k)]
+    to a table of C rows in the block's discrete state (valid = 1 − hold); the trainer reads the
+    rows after a chunk and rewinds the counter. Transition k is (o(k), a(k), r(k+1), o(k+1)).
+    The policy's input size must be 2n + k and its output size m; both are fixed when the
+    diagram is compiled, while the weights live in the parameter array.
     """
 
     type_name = "controllers.DRLAgent"
     params = {
         "policy": Param("path", required=True, structural=True, doc="policy file (.npz), relative to the diagram"),
         "integral_limit": Param("float", 1e6, min=0.0, doc="limit of each error integral"),
+        "n_extra": Param("int", 0, min=0, structural=True, doc="number of extra observation inputs (port 'extra')"),
+        "hold": Param("choice", "none", choices=("none", "level"), structural=True,
+                      doc="'level': a 'hold' input; while > 0.5 the integrals and actions are zero"),
+        "record_steps": Param("int", 0, min=0, structural=True,
+                              doc="rows of the transition record (0: no recording, no 'reward' input)"),
+        "mode": Param("choice", "policy", choices=AGENT_MODES,
+                      doc="'policy', 'explore' (add the trainer's noise table) or 'external' (actions from outside)"),
     }
     inputs = {"error": In(doc="controlled errors")}
-    outputs = {"action": Out(width=1, doc="actions"), "obs": Out(width=1, doc="errors and their integrals")}
+    outputs = {"action": Out(width=1, doc="actions"), "obs": Out(width=1, doc="observation")}
     discrete_states = True
     sample_time = INHERITED
 
@@ -55,48 +79,192 @@ class DRLAgent(Block):
         except ValueError as exc:
             raise ParamError(f"parameter 'policy': {exc}") from None
         sizes = self.policy.layer_sizes
-        if sizes[0] % 2:
-            raise ParamError(f"parameter 'policy': its input size {sizes[0]} is not 2n (errors and integrals)")
-        self.n_err = sizes[0] // 2
-        self.n_z = self.n_err + work_length(sizes)
+        k = int(values["n_extra"])
+        if sizes[0] <= k or (sizes[0] - k) % 2:
+            raise ParamError(f"parameter 'policy': its input size {sizes[0]} is not 2n + n_extra = 2n + {k} "
+                             "(errors, integrals, extra inputs)")
+        self.n_err = (sizes[0] - k) // 2
+        self.n_obs = sizes[0]
+        self.n_act = sizes[-1]
+        self.n_rec = int(values["record_steps"])
+        self.n_z = self.n_err + 1 + self.n_rec * self.row_length + work_length(sizes)
+
+    @property
+    def row_length(self) -> int:
+        """Numbers per recorded row: observation, normalised action, reward, valid."""
+        return self.n_obs + self.n_act + 2
 
     def output_ports(self):
-        return {"action": Out(width=int(self.policy.layer_sizes[-1]), doc="actions"),
-                "obs": Out(width=2 * self.n_err, doc="errors and their integrals")}
+        return {"action": Out(width=self.n_act, doc="actions"),
+                "obs": Out(width=self.n_obs, doc="errors, their integrals and the extra inputs")}
 
     def input_ports(self):
-        return {"error": In(width=self.n_err, doc="controlled errors")}
+        ports = {"error": In(width=self.n_err, doc="controlled errors")}
+        if self.values["n_extra"] > 0:
+            ports["extra"] = In(width=int(self.values["n_extra"]), doc="extra observation inputs")
+        if self.values["hold"] == "level":
+            ports["hold"] = In(width=1, doc="hold while > 0.5")
+        if self.n_rec > 0:
+            ports["reward"] = In(width=1, feedthrough=False, doc="reward at this hit")
+        return ports
 
     def configure(self, in_widths):
-        w = in_widths.get("error")
-        if w is not None and w != self.n_err:
-            raise WidthError("error", f"input 'error' has width {w} but the policy expects {self.n_err} errors")
-        return {"action": int(self.policy.layer_sizes[-1]), "obs": 2 * self.n_err}
+        for port, want in (("error", self.n_err), ("extra", int(self.values["n_extra"]))):
+            w = in_widths.get(port)
+            if w is not None and w != want:
+                raise WidthError(port, f"input '{port}' has width {w} but the policy expects {want}")
+        return {"action": self.n_act, "obs": self.n_obs}
+
+    # -- parameter layout, shared with the trainer and the environment --------------------
+    def layout(self) -> dict[str, slice]:
+        """Where the trainer writes in this block's parameter vector and reads its discrete state."""
+        ns = len(self.policy.layer_sizes)
+        ext0 = _P_HEAD + ns
+        noise0 = ext0 + self.n_act
+        pol0 = noise0 + self.n_rec * self.n_act
+        n, rows = self.n_err, self.n_rec * self.row_length
+        return {"mode": slice(2, 3), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
+                "policy": slice(pol0, pol0 + packed_length(self.policy.layer_sizes)),
+                "count": slice(n, n + 1), "record": slice(n + 1, n + 1 + rows)}
 
     def pack(self):
-        ts = _period(self)
         sizes = np.asarray(self.policy.layer_sizes, dtype=float)
-        return np.concatenate([[ts, float(self.values["integral_limit"]), float(sizes.size)], sizes,
+        head = [_period(self), float(self.values["integral_limit"]), float(AGENT_MODES.index(self.values["mode"])),
+                float(self.n_rec), float(self.values["n_extra"]), float(self.values["hold"] == "level"),
+                float(sizes.size)]
+        return np.concatenate([head, sizes, np.zeros(self.n_act), np.zeros(self.n_rec * self.n_act),
                                pack(self.policy)])
 
-    # p = [T, limit, L+1, sizes[L+1], policy vector]; z = [integrals[n], scratch]; y = [action[m], obs[2n]]
+    # p = [T, limit, mode, C, k, has_hold, L+1, sizes[L+1], a_ext[m], noise[C·m], policy vector]
+    # z = [I[n], count, record[C·row], scratch];  u = [e[n], extra[k], (hold), (reward)]
+    # y = [action[m], obs[2n+k]]
     @staticmethod
     def output(t, x, z, u, p, y):
-        n = u.size
-        m = y.size - 2 * n
+        k = int(p[4])
+        ns = int(p[6])
+        d = int(p[7])                       # sizes[0]: the observation's length
+        m = y.size - d
+        n = (d - k) // 2
+        held = p[5] != 0.0 and u[n + k] > 0.5
         for j in range(n):
             y[m + j] = u[j]
-            y[m + n + j] = z[j]
-        ns = int(p[2])
-        mlp_forward(p[3 + ns:], p[3:3 + ns], y[m:], y[:m], z[n:])
+            y[m + n + j] = 0.0 if held else z[j]
+        for j in range(k):
+            y[m + 2 * n + j] = u[n + j]
+        if held:
+            for j in range(m):
+                y[j] = 0.0
+            return
+        c = int(p[3])
+        ext0 = 7 + ns
+        noise0 = ext0 + m
+        pol0 = noise0 + c * m
+        scale0 = pol0 + 1 + 2 * d
+        offset0 = scale0 + m
+        mode = p[2]
+        if mode == 2.0:
+            for j in range(m):
+                a = p[ext0 + j]
+                if a > 1.0:
+                    a = 1.0
+                elif a < -1.0:
+                    a = -1.0
+                y[j] = p[offset0 + j] + p[scale0 + j] * a
+            return
+        mlp_forward(p[pol0:], p[7:7 + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
+        row = int(z[n])
+        if mode == 1.0 and row < c:
+            for j in range(m):
+                a = (y[j] - p[offset0 + j]) / p[scale0 + j] + p[noise0 + row * m + j]
+                if a > 1.0:
+                    a = 1.0
+                elif a < -1.0:
+                    a = -1.0
+                y[j] = p[offset0 + j] + p[scale0 + j] * a
 
     @staticmethod
     def update(t, x, z, u, p, y):
+        k = int(p[4])
+        ns = int(p[6])
+        d = int(p[7])
+        m = y.size - d
+        n = (d - k) // 2
+        has_hold = p[5] != 0.0
+        held = has_hold and u[n + k] > 0.5
+        c = int(p[3])
+        row = int(z[n])
+        if row < c:
+            pol0 = 7 + ns + m + c * m
+            scale0 = pol0 + 1 + 2 * d
+            offset0 = scale0 + m
+            r0 = n + 1 + row * (d + m + 2)
+            for j in range(d):
+                z[r0 + j] = y[m + j]
+            for j in range(m):
+                z[r0 + d + j] = 0.0 if held else (y[j] - p[offset0 + j]) / p[scale0 + j]
+            z[r0 + d + m] = u[n + k + (1 if has_hold else 0)]
+            z[r0 + d + m + 1] = 0.0 if held else 1.0
+            z[n] = row + 1
         lim = p[1]
-        for j in range(u.size):
-            v = z[j] + p[0] * u[j]
+        for j in range(n):
+            v = 0.0 if held else z[j] + p[0] * u[j]
             if v > lim:
                 v = lim
             elif v < -lim:
                 v = -lim
             z[j] = v
+
+
+@register
+class Reward(Block):
+    """The DRL reward: shaped (the study's equations (4) and (5)) or unified (fixed weights).
+
+    | port | direction | width | feedthrough | description |
+    |---|---|---|---|---|
+    | e_udc | in | 1 | yes | DC-link voltage error U_dc* − u_dc, V |
+    | e_i | in | q | yes | current errors (the q-axis currents' i* − i), A |
+    | r | out | 1 | | the reward |
+
+    Equations: with ê = clip(e_udc/udc_scale_v) and ê_j = clip(e_i[j]/i_scale_a), each clipped
+    to ±error_clip (so that a lost link costs a bounded amount per step),
+    r = −(Q1·ê² + Σ_j Q_j·ê_j²). Unified (``shaped: false``): Q1 = q_udc, Q_j = q_i. Shaped:
+    Q1 = log_1.6229(x + 1) + 8, Q_j = (12 − Q1)/2 with x = min(|e_udc|/x_scale_v, 1.6229⁴ − 1)
+    (``controllers/reward.py``). The weights sum to 12 in both defaults.
+    """
+
+    type_name = "controllers.Reward"
+    params = {
+        "shaped": Param("bool", True, doc="true: the shaped reward; false: the unified one (fixed weights)"),
+        "udc_scale_v": Param("float", 100.0, min=1e-12, unit="V", doc="voltage error that counts as 1"),
+        "i_scale_a": Param("float", 100.0, min=1e-12, unit="A", doc="current error that counts as 1"),
+        "x_scale_v": Param("float", 10.0, min=1e-12, unit="V", doc="voltage error per unit of x (shaped)"),
+        "error_clip": Param("float", 3.0, min=0.0, doc="each normalised error is clipped to ±error_clip"),
+        "q_udc": Param("float", 8.0, min=0.0, doc="unified weight of the voltage error"),
+        "q_i": Param("float", 2.0, min=0.0, doc="unified weight of each current error"),
+    }
+    inputs = {"e_udc": In(width=1, doc="DC-link voltage error, V"), "e_i": In(doc="current errors, A")}
+    outputs = {"r": Out(width=1, doc="reward")}
+    sample_time = INHERITED
+
+    def pack(self):
+        v = self.values
+        return np.array([float(v["shaped"]), v["udc_scale_v"], v["i_scale_a"], v["x_scale_v"],
+                         v["q_udc"], v["q_i"], v["error_clip"]], dtype=float)
+
+    # p = [shaped, udc_scale, i_scale, x_scale, q_udc, q_i, clip]; u = [e_udc, e_i[q]]
+    @staticmethod
+    def output(t, x, z, u, p, y):
+        if p[0] != 0.0:
+            q1, q2, q3 = shaped_weights(u[0], p[3])
+            qi = q2
+        else:
+            q1 = p[4]
+            qi = p[5]
+        c = p[6]
+        ev = min(max(u[0] / p[1], -c), c)
+        acc = q1 * ev * ev
+        for j in range(1, u.size):
+            ei = min(max(u[j] / p[2], -c), c)
+            acc += qi * ei * ei
+        y[0] = -acc
+

@@ -389,12 +389,15 @@ class TD3:
         for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
             p.requires_grad_(False)
 
+        # fused Adam: the same update rule (L2 added to the gradient) in one kernel per optimiser
+        # step instead of a dozen foreach calls (about 15 % of an update at these sizes)
+        fused = {"fused": True} if self.device.type == "cpu" else {}
         self.actor_opt = torch.optim.Adam(
             _param_groups(self.actor, cfg.weight_decay, cfg.decay_biases), lr=cfg.actor_lr,
-            betas=cfg.adam_betas, eps=cfg.adam_eps)
+            betas=cfg.adam_betas, eps=cfg.adam_eps, **fused)
         self.critic_opt = torch.optim.Adam(
             _param_groups(self.critic, cfg.weight_decay, cfg.decay_biases), lr=cfg.critic_lr,
-            betas=cfg.adam_betas, eps=cfg.adam_eps)
+            betas=cfg.adam_betas, eps=cfg.adam_eps, **fused)
 
         self._actor_params = list(self.actor.parameters())
         self._critic_params = list(self.critic.parameters())

@@ -133,7 +133,7 @@ connections:
 log:
   file: runs/{name}-{scenario}.h5
   decimation: 5
-  signals: [cat.u, cat.u_rms_kv, xf.i_primary, xf.i, dc.udc, seq.udc_ref_v, seq.state, ca.id, ca.iq, cb.id,
+  signals: [cat.u, cat.u_rms_kv, xf.i_primary, xf.i, dc.udc, seq.udc_ref_v, seq.state, seq.hold, ca.id, ca.iq, cb.id,
             cb.iq, vloop.id_ref, pll.omega, p_load.y, train.speed_kmh]
 metrics:
   udc: dc.udc

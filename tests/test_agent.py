@@ -65,5 +65,5 @@ def test_agent_errors(tmp_path):
         blocksim.load(str(tmp_path / "d.yaml")).compile()
     _policy(3, 3).save(str(tmp_path / "three.npz"))
     (tmp_path / "d3.yaml").write_text(DIAGRAM.replace("POLICY", "three.npz").replace("LIMIT", "1.0"))
-    with pytest.raises(DiagramError, match="expects 3 errors"):
+    with pytest.raises(DiagramError, match="policy expects 3"):
         blocksim.load(str(tmp_path / "d3.yaml")).compile()

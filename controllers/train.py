@@ -1,0 +1,543 @@
+"""Training a DRL agent block in the loop (``blocksim train``): the compiled diagram collects
+transitions at the agent rate, TD3 learns between chunks, the new actor goes back into the
+schedule's parameter array.
+
+One episode, read top to bottom (:meth:`Trainer.episode`):
+
+1. draw the scenario's random parameters from the episode's seed (``seed + episode``: the
+   neutral section moves from episode to episode), write them into the compiled schedule and
+   reset it; the agent block is in ``explore`` mode;
+2. for each chunk of ``chunk_agent_steps`` agent steps: write the chunk's exploration noise
+   (std decayed per agent step, drawn from the trainer's seeded generator) into the block's
+   noise table, advance the compiled loop, read the recorded rows [o, a, r, valid];
+3. turn the rows into transitions (o_k, a_k, r_{k+1}, o_{k+1}) — only where both hits were
+   valid (pulses released) — normalise the observations with the policy's statistics and add
+   them to the replay at the maximum priority;
+4. per transition one TD3 update (critic each time, actor every second) on a batch sampled
+   with priorities p^α/Σp^α and IS weights (β annealed linearly to 1 over ``per.beta_updates``
+   updates, so that a run of N episodes is the first N episodes of a longer one), new priorities
+   max(|δ1|, |δ2|) + ε, one agent step (noise decay, soft target update every 10th);
+5. pack the actor into the block's parameter vector: the next chunk acts with it.
+
+After each episode: the policy file, a checkpoint from which ``--resume`` continues the same run
+bit for bit, and the training curves (CSV, HDF5, PNG). The 10 s end of an episode is a
+truncation: its last transitions bootstrap (terminated = 0).
+
+The diagram's ``training:`` section (documented in docs/training.md) names the agent block, the
+scenario, the TD3 preset and overrides, the replay and the policy's normalisation and scaling.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+import blocksim
+from blocksim.errors import DiagramError, Location
+from blocksim.yamlio import key_loc, value_loc
+
+from .policy import Policy, from_torch, pack
+from .replay import PrioritizedReplay, beta_schedule
+
+TRAINING_KEYS = ("agent", "scenario", "episodes", "preset", "config", "prioritized", "per", "chunk_agent_steps",
+                 "reward_scale", "terminate", "terminal_reward",
+                 "obs_names", "obs_mean", "obs_std", "action_names", "action_scale", "action_offset")
+PER_KEYS = ("alpha", "beta0", "eps", "beta_updates")
+CHECKPOINT_NAME = "checkpoint.pt"
+CURVE_FIELDS = ("episode", "seed", "reward", "terminated", "sim_time_s", "udc_abs_error_mean_v", "udc_abs_error_max_v", "transitions",
+                "updates", "critic_loss", "q_mean", "explore_std", "wall_s", "sim_s", "learn_s", "steps_per_s")
+
+
+@dataclass
+class TrainingSpec:
+    """The ``training:`` section of a diagram, checked."""
+
+    agent: str
+    scenario: str | None
+    episodes: int = 40
+    preset: str = "study"
+    config: dict[str, Any] = field(default_factory=dict)
+    prioritized: bool = True
+    per_alpha: float = 0.6
+    per_beta0: float = 0.4
+    per_eps: float = 1e-6
+    per_beta_updates: int = 500_000
+    chunk_agent_steps: int = 10
+    reward_scale: float = 1.0
+    terminate_index: int | None = None
+    terminate_limit: float = math.inf
+    terminal_reward: float = 0.0
+    obs_names: list[str] | None = None
+    obs_mean: list[float] | float = 0.0
+    obs_std: list[float] | float = 1.0
+    action_names: list[str] | None = None
+    action_scale: list[float] | float = 1.0
+    action_offset: list[float] | float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def training_spec(diagram: str) -> TrainingSpec:
+    """Parse the ``training:`` section of the diagram file ``diagram``; DiagramError with
+    file:line:col on bad input. (Read from the YAML itself: the agent block's policy file, which
+    a full load needs, may not exist yet before the first training.)"""
+    from blocksim.yamlio import load_yaml_file
+    data, _text = load_yaml_file(diagram)
+    top = Location(diagram)
+    sec = data.get("training") if isinstance(data, dict) else None
+    if sec is None:
+        raise DiagramError(f"diagram '{diagram}' has no 'training' section (it names the agent block, the "
+                           "scenario and the hyperparameters; see docs/training.md)", top)
+    if not isinstance(sec, dict):
+        raise DiagramError("'training' must be a mapping", top)
+    for key in sec:
+        if key not in TRAINING_KEYS:
+            raise DiagramError(f"unknown key '{key}' in 'training' (known: {', '.join(TRAINING_KEYS)})",
+                               key_loc(sec, key, top))
+
+    def val(key, kind, default):
+        if key not in sec:
+            return default
+        v = sec[key]
+        loc = value_loc(sec, key, top)
+        if kind == "int" and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise DiagramError(f"training '{key}' must be a positive integer, got {v!r}", loc)
+        if kind == "bool" and not isinstance(v, bool):
+            raise DiagramError(f"training '{key}' must be true or false, got {v!r}", loc)
+        if kind == "str" and not isinstance(v, str):
+            raise DiagramError(f"training '{key}' must be a string, got {v!r}", loc)
+        if kind == "numbers":
+            ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) or (
+                isinstance(v, list) and all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in v))
+            if not ok:
+                raise DiagramError(f"training '{key}' must be a number or a list of numbers, got {v!r}", loc)
+            return [float(e) for e in v] if isinstance(v, list) else float(v)
+        if kind == "names" and not (isinstance(v, list) and all(isinstance(e, str) for e in v)):
+            raise DiagramError(f"training '{key}' must be a list of names, got {v!r}", loc)
+        if kind == "mapping" and not isinstance(v, dict):
+            raise DiagramError(f"training '{key}' must be a mapping, got {v!r}", loc)
+        return v
+
+    agent = val("agent", "str", None)
+    if agent is None:
+        raise DiagramError("'training' needs 'agent': the path of the controllers.DRLAgent block", top)
+    blocks = data.get("blocks", {})
+    if not isinstance(blocks, dict) or not isinstance(blocks.get(agent), dict) or \
+            blocks[agent].get("type") != "controllers.DRLAgent":
+        raise DiagramError(f"training 'agent': '{agent}' is not a controllers.DRLAgent block of this diagram",
+                           value_loc(sec, "agent", top))
+    scenario = val("scenario", "str", None)
+    per = val("per", "mapping", {})
+    for key in per:
+        if key not in PER_KEYS:
+            raise DiagramError(f"unknown key '{key}' in training 'per' (known: {', '.join(PER_KEYS)})",
+                               key_loc(per, key, top))
+    preset = val("preset", "str", "study")
+    if preset not in ("study", "authors"):
+        raise DiagramError(f"training 'preset' must be 'study' or 'authors', got {preset!r}",
+                           value_loc(sec, "preset", top))
+    for key, other in (("obs_names", "obs_std"), ("action_names", "action_scale")):
+        if not isinstance(sec.get(key), list) and not isinstance(sec.get(other), list):
+            raise DiagramError(f"'training' needs '{key}' (or '{other}' as a list): it sets the policy's size", top)
+    term = val("terminate", "mapping", {})
+    for key in term:
+        if key not in ("obs", "limit"):
+            raise DiagramError(f"unknown key '{key}' in training 'terminate' (known: obs, limit)",
+                               key_loc(term, key, top))
+    if term and not (isinstance(term.get("obs"), int) and isinstance(term.get("limit"), (int, float))):
+        raise DiagramError("training 'terminate' needs 'obs' (an observation index) and 'limit' (a number)",
+                           value_loc(sec, "terminate", top))
+    reward_scale = val("reward_scale", "numbers", 1.0)
+    terminal_reward = val("terminal_reward", "numbers", 0.0)
+    if isinstance(reward_scale, list) or isinstance(terminal_reward, list):
+        raise DiagramError("training 'reward_scale' and 'terminal_reward' are single numbers", top)
+    return TrainingSpec(
+        agent=agent, reward_scale=reward_scale, terminal_reward=terminal_reward,
+        terminate_index=term.get("obs") if term else None,
+        terminate_limit=float(term["limit"]) if term else math.inf,
+        scenario=None if scenario is None else os.path.join(os.path.dirname(os.path.abspath(diagram)), scenario),
+        episodes=val("episodes", "int", 40), preset=preset, config=dict(val("config", "mapping", {})),
+        prioritized=val("prioritized", "bool", True),
+        per_alpha=float(per.get("alpha", 0.6)), per_beta0=float(per.get("beta0", 0.4)),
+        per_eps=float(per.get("eps", 1e-6)), per_beta_updates=int(per.get("beta_updates", 500_000)), chunk_agent_steps=val("chunk_agent_steps", "int", 10),
+        obs_names=val("obs_names", "names", None), obs_mean=val("obs_mean", "numbers", 0.0),
+        obs_std=val("obs_std", "numbers", 1.0), action_names=val("action_names", "names", None),
+        action_scale=val("action_scale", "numbers", 1.0), action_offset=val("action_offset", "numbers", 0.0))
+
+
+def _config_value(text: str) -> Any:
+    """A ``--set key=value`` value: YAML scalar or list (``[64, 32]``, ``1e-3``, ``true``)."""
+    import yaml
+    value = yaml.safe_load(text)
+    if isinstance(value, str):        # YAML 1.1 reads 5e-4 (no dot) as a string
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    return tuple(value) if isinstance(value, list) else value
+
+
+def parse_config_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``["actor_lr=1e-3", "hidden=[64,32]"]`` → dict; ValueError for a malformed pair."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--td3 expects KEY=VALUE, got {pair!r}")
+        out[key.strip()] = _config_value(text)
+    return out
+
+
+class Trainer:
+    """TD3 on a diagram's agent block; see the module docstring for one episode's steps."""
+
+    def __init__(self, diagram: str, out_dir: str, *, seed: int | None = None, episodes: int | None = None,
+                 scenario: str | None = None, td3_overrides: dict[str, Any] | None = None,
+                 overrides: dict[str, Any] | None = None, prioritized: bool | None = None,
+                 reward_kind: str | None = None) -> None:
+        import torch
+        from .td3 import TD3, TD3Config
+
+        # one thread: the networks are small (64-32), so more threads add overhead, and a fixed
+        # thread count keeps a run bit-reproducible
+        torch.set_num_threads(1)
+
+        self.diagram = os.path.abspath(diagram)
+        self.out_dir = os.path.abspath(out_dir)
+        os.makedirs(self.out_dir, exist_ok=True)
+        self.overrides = dict(overrides or {})
+        if reward_kind is not None:
+            if reward_kind not in ("shaped", "unified"):
+                raise ValueError(f"reward must be 'shaped' or 'unified', got {reward_kind!r}")
+            self.overrides["shaped_reward"] = 1 if reward_kind == "shaped" else 0
+        self.spec = spec = training_spec(self.diagram)
+        if scenario is not None:
+            from blocksim.model import find_scenario
+            spec.scenario = find_scenario(scenario, os.path.dirname(self.diagram))
+        if episodes is not None:
+            spec.episodes = int(episodes)
+        if prioritized is not None:
+            spec.prioritized = bool(prioritized)
+        cfg_over = dict(spec.config)
+        if "hidden" in cfg_over:
+            cfg_over["hidden"] = tuple(cfg_over["hidden"])
+        cfg_over.update(td3_overrides or {})
+        cfg = TD3Config.preset(spec.preset).with_overrides(cfg_over)
+        if seed is not None:
+            cfg = cfg.with_overrides({"seed": int(seed)})
+        self.cfg = cfg
+        self.seed = cfg.seed
+
+        self.obs_dim = len(spec.obs_names) if spec.obs_names else len(spec.obs_std)
+        self.act_dim = len(spec.action_names) if spec.action_names else len(spec.action_scale)
+        self.td3 = TD3(self.obs_dim, self.act_dim, cfg)
+        self.obs_mean = _vec(spec.obs_mean, self.obs_dim, "obs_mean")
+        self.obs_std = np.maximum(_vec(spec.obs_std, self.obs_dim, "obs_std"), 1e-12)
+        self.action_scale = _vec(spec.action_scale, self.act_dim, "action_scale")
+        self.action_offset = _vec(spec.action_offset, self.act_dim, "action_offset")
+
+        self.episode_index = 0
+        init_path = os.path.join(self.out_dir, "policy_init.npz")
+        self.policy().save(init_path)
+        self.agent_overrides = {f"{spec.agent}.policy": init_path, f"{spec.agent}.mode": "explore"}
+        self.model = blocksim.load(self.diagram, {**self.overrides, **self.agent_overrides},
+                                   scenario=spec.scenario, seed=self.seed)
+        self.sim = self.model.compile()
+        node = self.sim._by_path[spec.agent]
+        block = self.model.blocks[spec.agent]
+        lay = node.block.layout()
+        p0, z0 = node.p_slice[0], node.z_slice[0]
+        self._p_noise = self.sim.p[p0 + lay["noise"].start:p0 + lay["noise"].stop].reshape(-1, self.act_dim)
+        self._p_policy = self.sim.p[p0 + lay["policy"].start:p0 + lay["policy"].stop]
+        self._z_count = self.sim.z[z0 + lay["count"].start:z0 + lay["count"].stop]
+        rows = node.block.n_rec
+        self._z_record = self.sim.z[z0 + lay["record"].start:z0 + lay["record"].stop].reshape(rows, -1)
+        self.agent_period_s = float(node.block.pack()[0])
+        if rows < spec.chunk_agent_steps:
+            raise DiagramError(f"block '{spec.agent}': record_steps = {rows} is smaller than training "
+                               f"chunk_agent_steps = {spec.chunk_agent_steps}", block.loc)
+        steps_per_hit = self.agent_period_s / self.sim.dt
+        if abs(steps_per_hit - round(steps_per_hit)) > 1e-6:
+            raise DiagramError(f"block '{spec.agent}': its period {self.agent_period_s} s is not a multiple of the "
+                               f"base step {self.sim.dt} s", block.loc)
+        self.steps_per_hit = int(round(steps_per_hit))
+        self.stop_time = float(self.model.solver["stop_time"])
+        self.agent_steps_per_episode = int(round(self.stop_time / self.agent_period_s))
+
+        alpha = spec.per_alpha if spec.prioritized else 0.0     # alpha = 0: uniform sampling, IS weights 1
+        self.replay = PrioritizedReplay(cfg.buffer_size, self.obs_dim, self.act_dim, alpha=alpha, eps=spec.per_eps)
+        self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, 1]))   # noise and batch sampling
+        self.episode_index = 0
+        self.curves: list[dict[str, Any]] = []
+        self._write_policy()
+
+    # -- policy ------------------------------------------------------------------------------
+    def policy(self) -> Policy:
+        """The current actor as a policy file object (normalisation, scaling, configuration)."""
+        return from_torch(self.td3.actor, obs_mean=self.obs_mean, obs_std=self.obs_std,
+                          action_scale=self.action_scale, action_offset=self.action_offset,
+                          obs_names=self.spec.obs_names, action_names=self.spec.action_names,
+                          config={"algorithm": "TD3", "td3": _jsonable(self.cfg.to_dict()),
+                                  "training": _jsonable(self.spec.to_dict()), "seed": self.seed,
+                                  "diagram": os.path.basename(self.diagram),
+                                  "episodes_trained": self.episode_index,
+                                  "agent_steps": self.td3.agent_steps})
+
+    def _write_policy(self) -> None:
+        self._p_policy[:] = pack(self.policy())
+
+    # -- one episode -------------------------------------------------------------------------
+    def episode_seed(self, episode: int) -> int:
+        return self.seed + episode
+
+    def episode(self, on_chunk: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+        """Run one training episode (see the module docstring); returns its curve row."""
+        spec, td3, sim, cfg = self.spec, self.td3, self.sim, self.cfg
+        ep = self.episode_index
+        ep_seed = self.episode_seed(ep)
+        drawn = blocksim.load(self.diagram, {**self.overrides, **self.agent_overrides}, scenario=spec.scenario,
+                              seed=ep_seed).scenario
+        if drawn and drawn.get("random"):
+            sim.set_params(dict(drawn["random"]))
+        sim.reset(ep_seed)
+        self._z_count[0] = 0.0
+        t0 = time.perf_counter()
+        sim_s = learn_s = 0.0
+        prev = None
+        reward_sum, err_abs, err_max, n_tr, n_up = 0.0, 0.0, 0.0, 0, 0
+        losses, qs = [], []
+        done_steps = 0
+        while done_steps < self.agent_steps_per_episode:
+            n = min(spec.chunk_agent_steps, self.agent_steps_per_episode - done_steps)
+            # exploration noise of this chunk: std decayed once per agent step
+            std = td3.explore_std
+            stds = np.empty(n)
+            for j in range(n):
+                stds[j] = std
+                std = max(std * (1.0 - cfg.explore_std_decay), cfg.explore_std_min)
+            self._p_noise[:n] = stds[:, None] * self.rng.standard_normal((n, self.act_dim))
+            ts = time.perf_counter()
+            sim.advance(n * self.steps_per_hit)
+            sim_s += time.perf_counter() - ts
+            count = int(self._z_count[0])
+            rows = self._z_record[:count].copy()
+            self._z_count[0] = 0.0
+            done_steps += n
+            d, m = self.obs_dim, self.act_dim
+            terminated_at = None
+            if spec.terminate_index is not None:
+                bad = np.nonzero((rows[:, d + m + 1] > 0.5)
+                                 & (np.abs(rows[:, spec.terminate_index]) > spec.terminate_limit))[0]
+                if bad.size:
+                    terminated_at = int(bad[0])
+                    rows = rows[:terminated_at + 1]
+            seq = rows if prev is None else np.vstack([prev[None, :], rows])
+            prev = rows[-1].copy() if count else prev
+            ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
+            tl = time.perf_counter()
+            if ok.any():
+                obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
+                nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
+                act = seq[:-1][ok, d:d + m]
+                rew = seq[1:][ok, d + m] * spec.reward_scale
+                term = np.zeros(obs.shape[0])
+                if terminated_at is not None:
+                    term[-1] = 1.0
+                    rew[-1] += spec.terminal_reward
+                self.replay.add_batch(obs, act, rew, nxt, term)
+                reward_sum += float(rew.sum())
+                e = np.abs(seq[1:][ok, 0])
+                err_abs += float(e.sum())
+                err_max = max(err_max, float(e.max()))
+                n_tr += int(ok.sum())
+                for _ in range(int(ok.sum()) * cfg.updates_per_step):
+                    if len(self.replay) < max(cfg.learning_starts, cfg.batch_size):
+                        break
+                    beta = beta_schedule(td3.critic_updates, spec.per_beta0, spec.per_beta_updates)
+                    idx, w, batch = self.replay.sample(cfg.batch_size, beta, self.rng)
+                    info = td3.update(batch, w if spec.prioritized else None)
+                    if spec.prioritized:
+                        self.replay.update_priorities(idx, info["td_abs"])
+                    losses.append(info["critic_loss"])
+                    qs.append(info["q_mean"])
+                    n_up += 1
+            for _ in range(n):
+                td3.step()
+            self._write_policy()
+            learn_s += time.perf_counter() - tl
+            if on_chunk is not None:
+                on_chunk(n, n_tr)
+            if terminated_at is not None:
+                if on_chunk is not None:
+                    on_chunk(self.agent_steps_per_episode - done_steps, n_tr)
+                break
+        wall = time.perf_counter() - t0
+        self.episode_index += 1
+        row = {"episode": ep, "seed": ep_seed, "reward": reward_sum, "terminated": terminated_at is not None,
+               "sim_time_s": done_steps * self.agent_period_s,
+               "udc_abs_error_mean_v": err_abs / max(n_tr, 1), "udc_abs_error_max_v": err_max,
+               "transitions": n_tr, "updates": n_up,
+               "critic_loss": float(np.mean(losses)) if losses else math.nan,
+               "q_mean": float(np.mean(qs)) if qs else math.nan, "explore_std": td3.explore_std,
+               "wall_s": wall, "sim_s": sim_s, "learn_s": learn_s,
+               "steps_per_s": done_steps / wall}
+        self.curves.append(row)
+        return row
+
+    # -- output ------------------------------------------------------------------------------
+    def save_episode_outputs(self) -> None:
+        """Policy files, checkpoint and curves after an episode."""
+        pol = self.policy()
+        pol.save(os.path.join(self.out_dir, "policy.npz"))
+        pol.save(os.path.join(self.out_dir, f"policy_ep{self.episode_index:04d}.npz"))
+        self.save_checkpoint(os.path.join(self.out_dir, CHECKPOINT_NAME))
+        write_curves(self.curves, self.out_dir, {"seed": self.seed, "diagram": self.diagram,
+                                                 "td3": json.dumps(_jsonable(self.cfg.to_dict())),
+                                                 "training": json.dumps(_jsonable(self.spec.to_dict()))})
+
+    def save_checkpoint(self, path: str) -> None:
+        """Everything needed to continue exactly: TD3 state, replay contents and priorities,
+        the trainer's generator, the curves. Written with torch.save; read with weights_only=True."""
+        import torch
+        r = self.replay
+        n = r.size
+        state = {
+            "format": "blocksim.td3-checkpoint", "version": 1,
+            "td3": self.td3.state_dict(),
+            "replay": {"storage": torch.from_numpy(r.storage[:n].copy()),
+                       "leaves": torch.from_numpy(r.leaves()[:n].copy()), "ptr": r.ptr, "size": n,
+                       "capacity": r.capacity, "alpha": r.alpha, "eps": r.eps},
+            "rng": _rng_state(self.rng), "episode_index": self.episode_index,
+            "curves": json.dumps(self.curves), "seed": self.seed,
+            "spec": json.dumps(_jsonable(self.spec.to_dict())),
+        }
+        tmp = path + ".tmp"
+        torch.save(state, tmp)
+        os.replace(tmp, path)
+
+    def load_checkpoint(self, path: str) -> None:
+        """Continue from :meth:`save_checkpoint` output (same diagram, seed and configuration)."""
+        import torch
+        from .replay import tree_update_batch
+        try:
+            state = torch.load(path, weights_only=True)
+        except Exception as exc:     # a corrupt or foreign file: say which
+            raise ValueError(f"cannot read checkpoint {path!r}: {exc}") from None
+        if not isinstance(state, dict) or state.get("format") != "blocksim.td3-checkpoint":
+            raise ValueError(f"{path!r} is not a blocksim TD3 checkpoint")
+        if int(state["seed"]) != self.seed:
+            raise ValueError(f"checkpoint {path!r} was made with seed {state['seed']}, this run has seed {self.seed}")
+        self.td3.load_state_dict(state["td3"])
+        rep = state["replay"]
+        r = self.replay
+        if int(rep["capacity"]) != r.capacity:
+            raise ValueError(f"checkpoint replay capacity {rep['capacity']} != {r.capacity}")
+        n = int(rep["size"])
+        r.storage[:n] = rep["storage"].numpy()
+        leaves = rep["leaves"].numpy().astype(np.float64)
+        tree_update_batch(r.sum_tree, r.max_tree, np.arange(n, dtype=np.int64), leaves)
+        r.ptr, r.size = int(rep["ptr"]), n
+        _set_rng_state(self.rng, state["rng"])
+        self.episode_index = int(state["episode_index"])
+        self.curves = json.loads(state["curves"])
+        self._write_policy()
+
+    # -- the whole run ---------------------------------------------------------------------
+    def train(self, progress: bool = True, log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+        """Episodes up to ``spec.episodes`` (continuing after a resumed checkpoint)."""
+        from tqdm import tqdm
+        total = self.spec.episodes * self.agent_steps_per_episode
+        bar = tqdm(total=total, initial=self.episode_index * self.agent_steps_per_episode, unit="step",
+                   disable=not progress, dynamic_ncols=True, smoothing=0.05)
+        try:
+            while self.episode_index < self.spec.episodes:
+                bar.set_description(f"episode {self.episode_index + 1}/{self.spec.episodes}")
+                row = self.episode(on_chunk=lambda n, _tr: bar.update(n))
+                self.save_episode_outputs()
+                bar.set_postfix(reward=f"{row['reward']:.1f}", udc_err=f"{row['udc_abs_error_mean_v']:.1f}V",
+                                steps_s=f"{row['steps_per_s']:.0f}")
+                if log is not None:
+                    log(f"episode {row['episode'] + 1}: reward {row['reward']:.2f}, mean |e_udc| "
+                        f"{row['udc_abs_error_mean_v']:.2f} V (max {row['udc_abs_error_max_v']:.0f} V), "
+                        f"{row['wall_s']:.1f} s ({row['steps_per_s']:.0f} steps/s)")
+        finally:
+            bar.close()
+        return self.curves
+
+
+def write_curves(curves: list[dict[str, Any]], out_dir: str, attrs: dict[str, Any]) -> None:
+    """training.csv, training.h5 (one dataset per column, attributes: seed, configuration) and
+    training.png (episode reward and mean |e_udc| per episode)."""
+    with open(os.path.join(out_dir, "training.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(CURVE_FIELDS))
+        w.writeheader()
+        for row in curves:
+            w.writerow({k: row[k] for k in CURVE_FIELDS})
+    import h5py
+    tmp = os.path.join(out_dir, "training.h5.tmp")
+    with h5py.File(tmp, "w") as f:
+        for k in CURVE_FIELDS:
+            f.create_dataset(k, data=np.array([row[k] for row in curves], dtype=float))
+        for k, v in attrs.items():
+            f.attrs[k] = v
+    os.replace(tmp, os.path.join(out_dir, "training.h5"))
+    plot_curves(curves, os.path.join(out_dir, "training.png"))
+
+
+def plot_curves(curves: list[dict[str, Any]], path: str, label: str | None = None) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ep = [r["episode"] + 1 for r in curves]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    a1.plot(ep, [r["reward"] for r in curves], marker=".", label=label)
+    a1.set_ylabel("episode reward")
+    a1.grid(True, alpha=0.3)
+    a2.plot(ep, [r["udc_abs_error_mean_v"] for r in curves], marker=".")
+    a2.set_ylabel("mean |U_dc* − u_dc| (V)")
+    a2.set_xlabel("episode")
+    a2.set_yscale("log")
+    a2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _vec(value, n: int, name: str) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"training '{name}' has {arr.size} entries but the policy has {n}")
+    return arr
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+def _rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def _set_rng_state(rng: np.random.Generator, text: str) -> None:
+    rng.bit_generator.state = json.loads(text)
+
+
+__all__ = ["Trainer", "TrainingSpec", "training_spec", "parse_config_overrides", "write_curves", "Location"]

@@ -1,0 +1,168 @@
+"""The training hook: transitions recorded inside the compiled loop equal the ones rebuilt from the
+logged signals, the exploration noise is applied as the trainer wrote it, the external mode acts
+as told, and a resumed training continues the uninterrupted run bit for bit."""
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import blocksim
+from controllers.policy import Policy, forward
+from controllers.train import Trainer, training_spec
+from blocksim.errors import DiagramError
+
+# Two first-order plants x1' = -x1 + a0, x2' = -2 x2 + a1 with the errors e1 = 1 - x1, e2 = -x2;
+# the agent (10 ms) sees [e1, e2, their integrals], the reward is -(4 e1^2 + 1 e2^2).
+DIAGRAM = """
+blocksim: 1
+name: drl_first_order
+solver: {method: ode4, dt: 1.0e-3, stop_time: STOP}
+parameters: {ts_agent_s: 0.01}
+blocks:
+  ref:   {type: sources.Constant, params: {value: 1.0}}
+  p1:    {type: continuous.TransferFunction, params: {num: [1], den: [1, 1]}}
+  p2:    {type: continuous.TransferFunction, params: {num: [1], den: [1, 2]}}
+  e1:    {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
+  e2:    {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
+  err:   {type: routing.Mux, params: {n_inputs: 2}}
+  reward: {type: controllers.Reward, params: {shaped: false, udc_scale_v: 1, i_scale_a: 1, q_udc: 4, q_i: 1,
+                                              error_clip: 100}, sample_time: ts_agent_s}
+  agent: {type: controllers.DRLAgent, params: {policy: POLICY, record_steps: 20, integral_limit: 5},
+          sample_time: ts_agent_s}
+  act:   {type: routing.Demux, params: {n_outputs: 2}}
+connections:
+  - ref.y -> e1.u1
+  - p1.y -> e1.u2
+  - p2.y -> e2.u
+  - e1.y -> [err.u1, reward.e_udc]
+  - e2.y -> [err.u2, reward.e_i]
+  - err.y -> agent.error
+  - reward.r -> agent.reward
+  - agent.action -> act.u
+  - act.y1 -> p1.u
+  - act.y2 -> p2.u
+log:
+  signals: [err.y, agent.obs, agent.action, reward.r]
+training:
+  agent: agent
+  episodes: 3
+  config: {hidden: [16, 16], batch_size: 32, learning_starts: 64, buffer_size: 5000}
+  chunk_agent_steps: 10
+  obs_names: [e1, e2, int_e1, int_e2]
+  obs_std: [1, 1, 0.5, 0.5]
+  action_names: [a0, a1]
+  action_scale: [2, 2]
+  terminate: {obs: 0, limit: 3}
+  terminal_reward: -10
+environment:
+  observation: [agent.obs]
+  action: agent
+  reward: reward.r
+  period_s: ts_agent_s
+  obs_std: [1, 1, 0.5, 0.5]
+  terminate: {obs: 0, limit: 2.5}
+"""
+
+
+def _write(tmp_path, stop=2.0, policy="pol.npz") -> str:
+    path = tmp_path / "d.yaml"
+    path.write_text(DIAGRAM.replace("STOP", repr(stop)).replace("POLICY", policy))
+    return str(path)
+
+
+def _policy(seed=0) -> Policy:
+    rng = np.random.default_rng(seed)
+    sizes = [4, 8, 2]
+    ws = [rng.uniform(-1, 1, (o, i)) for i, o in zip(sizes[:-1], sizes[1:])]
+    return Policy(sizes, ws, [rng.normal(0, .1, o) for o in sizes[1:]], hidden_activation="relu",
+                  obs_std=[1, 1, .5, .5], action_scale=[2, 2])
+
+
+def test_recorded_rows_and_noise_match_the_logged_signals(tmp_path):
+    pol = _policy()
+    pol.save(str(tmp_path / "pol.npz"))
+    path = _write(tmp_path, stop=0.2)
+    sim = blocksim.load(path, {"agent.mode": "explore"}).compile()
+    node = sim._by_path["agent"]
+    lay = node.block.layout()
+    p0, z0 = node.p_slice[0], node.z_slice[0]
+    noise = np.random.default_rng(5).normal(0, 0.3, (20, 2))
+    sim.p[p0 + lay["noise"].start:p0 + lay["noise"].stop] = noise.ravel()
+    r = sim.run(log=None)
+    rows = sim.z[z0 + lay["record"].start:z0 + lay["record"].stop].reshape(20, -1)
+    assert sim.z[z0 + lay["count"].start] == 20          # 20 hits in 0.2 s, then the table is full
+    hits = np.arange(0, 200, 10)                          # base step 1 ms, agent 10 ms
+    obs, act, rew = r["agent.obs"][hits], r["agent.action"][hits], r["reward.r"][hits]
+    e = r["err.y"][hits]
+    np.testing.assert_allclose(obs[:, :2], e, atol=1e-12)
+    np.testing.assert_allclose(obs[1:, 2:], np.clip(np.cumsum(0.01 * e, axis=0)[:-1], -5, 5), atol=1e-12)
+    want_norm = np.clip(forward(pol, obs) / 2.0 + noise, -1, 1)          # policy + the trainer's noise
+    np.testing.assert_allclose(act, 2.0 * want_norm, atol=1e-9)
+    np.testing.assert_allclose(rows[:, :4], obs, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 4:6], want_norm, atol=1e-9)
+    np.testing.assert_allclose(rows[:, 6], -(4 * e[:, 0] ** 2 + e[:, 1] ** 2), atol=1e-12)
+    assert np.all(rows[:, 7] == 1.0)
+
+
+def test_external_mode_acts_as_told(tmp_path):
+    _policy().save(str(tmp_path / "pol.npz"))
+    sim = blocksim.load(_write(tmp_path, stop=0.05), {"agent.mode": "external"}).compile()
+    node = sim._by_path["agent"]
+    lay = node.block.layout()
+    sim.p[node.p_slice[0] + lay["external"].start:node.p_slice[0] + lay["external"].stop] = [0.25, -3.0]
+    r = sim.run(log=None)
+    np.testing.assert_allclose(r["agent.action"][-1], [0.5, -2.0])          # 2 * clip(a, -1, 1)
+
+
+def _train(tmp_path, out, episodes, resume=None):
+    tr = Trainer(_write(tmp_path), str(tmp_path / out), seed=3, episodes=episodes)
+    if resume:
+        tr.load_checkpoint(resume)
+    tr.train(progress=False)
+    return tr
+
+
+def test_resume_continues_the_same_run(tmp_path):
+    full = _train(tmp_path, "full", 3)
+    _train(tmp_path, "part", 2)
+    resumed = _train(tmp_path, "resumed", 3, resume=str(tmp_path / "part" / "checkpoint.pt"))
+    assert full.curves[-1]["updates"] > 0                # learning happened in the resumed episode
+    for key in ("reward", "udc_abs_error_mean_v", "critic_loss", "q_mean", "explore_std", "transitions"):
+        assert [c[key] for c in resumed.curves] == [c[key] for c in full.curves], key
+    a = Policy.load(str(tmp_path / "full" / "policy.npz"))
+    b = Policy.load(str(tmp_path / "resumed" / "policy.npz"))
+    assert all(np.array_equal(x, y) for x, y in zip(a.weights + a.biases, b.weights + b.biases))
+    with open(tmp_path / "full" / "training.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3 and os.path.isfile(tmp_path / "full" / "training.png")
+    assert os.path.isfile(tmp_path / "full" / "training.h5")
+
+
+def test_transitions_in_the_replay_are_consecutive_hits(tmp_path):
+    tr = Trainer(_write(tmp_path, stop=0.5), str(tmp_path / "o"), seed=1, episodes=1)
+    tr.train(progress=False)
+    rep = tr.replay
+    n = len(rep)
+    assert n == 49                                      # 50 hits, 49 transitions (the last has no successor)
+    # each next_obs is the following transition's obs (one episode, no hold, no termination)
+    np.testing.assert_allclose(rep.next_obs[:n - 1], rep.obs[1:n], atol=1e-6)
+    # the reward of transition k is the reward at hit k+1, from the errors in next_obs
+    e = rep.next_obs[:n] * np.array([1, 1, .5, .5], dtype=np.float32)
+    np.testing.assert_allclose(rep.reward[:n], -(4 * e[:, 0] ** 2 + e[:, 1] ** 2), rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(rep.action[:n]) <= 1.0)
+
+
+def test_training_section_errors_name_the_line(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(_write(tmp_path) and (tmp_path / "d.yaml").read_text().replace("chunk_agent_steps: 10",
+                                                                                     "chunk_agent_step: 10"))
+    with pytest.raises(DiagramError, match=r"bad\.yaml:\d+:\d+: .*unknown key 'chunk_agent_step'"):
+        training_spec(str(path))
+    path.write_text((tmp_path / "d.yaml").read_text().replace("agent: agent\n  episodes", "agent: act\n  episodes"))
+    with pytest.raises(DiagramError, match="'act' is not a controllers.DRLAgent"):
+        training_spec(str(path))

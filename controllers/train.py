@@ -292,7 +292,17 @@ class Trainer:
                                   "agent_steps": self.td3.agent_steps})
 
     def _write_policy(self) -> None:
-        self._p_policy[:] = pack(self.policy())
+        """The actor's weights into the block's parameter vector (the normalisation and scaling in
+        front of them, as :func:`controllers.policy.pack` lays them out, are written once)."""
+        if not hasattr(self, "_head"):
+            full = pack(self.policy())
+            self._head = 1 + 2 * self.obs_dim + 2 * self.act_dim
+            self._p_policy[:] = full
+            return
+        import torch
+        with torch.no_grad():
+            flat = torch.cat([p.detach().reshape(-1) for p in self.td3.actor.parameters()])
+        self._p_policy[self._head:] = flat.double().numpy()
 
     # -- one episode -------------------------------------------------------------------------
     def episode_seed(self, episode: int) -> int:

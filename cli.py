@@ -91,7 +91,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
                           td3_overrides=td3, overrides=_overrides(args.set),
-                          prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward)
+                          prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward,
+                          from_scratch=args.from_scratch)
         if args.resume:
             trainer.load_checkpoint(args.resume)
     except ValueError as exc:
@@ -265,6 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--td3", action="append", metavar="KEY=VALUE", help="override a TD3Config field; repeatable")
     p.add_argument("--per", choices=["on", "off"], help="prioritized replay on or off (default: the diagram's)")
     p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
+    p.add_argument("--from-scratch", action="store_true",
+                   help="ignore the training section's init_linear: the actor starts from its Glorot initialisation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p)
     p.set_defaults(func=cmd_train)

@@ -74,7 +74,7 @@ def summarize(h5_path: str, reference: str = REFERENCE_SIGNAL, hold: str = HOLD_
     keep = time >= t0
     ref_t = _optional(h5_path, reference)
     held = _optional(h5_path, hold)
-    n = min(time.size, *(a.size for a in (ref_t, held) if a is not None))
+    n = min([time.size] + [a.size for a in (ref_t, held) if a is not None])
     time, udc, keep = time[:n], udc[:n], keep[:n]
     if held is not None:
         keep &= held[:n] < 0.5

@@ -14,6 +14,7 @@ in an ``environment:`` section::
       obs_std: [...]
       reward_scale: 0.01              # optional: the reward returned is the signal times this
       terminate: {obs: 0, limit: 500} # optional: terminated when |obs[i]| (raw) exceeds limit
+      terminal_reward: -100           # optional: added to the reward of the terminating step
 
 One :meth:`DiagramEnv.step` writes the action, advances the compiled schedule by ``period_s``
 and returns the observation and reward signals at the new time. An episode is the diagram's
@@ -33,7 +34,7 @@ from blocksim.errors import DiagramError, Location
 from blocksim.yamlio import key_loc, value_loc
 
 ENV_KEYS = ("observation", "action", "low", "high", "reward", "period_s", "obs_mean", "obs_std", "reward_scale",
-            "terminate")
+            "terminate", "terminal_reward")
 
 
 class DiagramEnv(gym.Env):
@@ -122,6 +123,7 @@ class DiagramEnv(gym.Env):
         self.obs_mean = _vector(sec.get("obs_mean", 0.0), n_obs, "obs_mean", sec, top)
         self.obs_std = np.maximum(_vector(sec.get("obs_std", 1.0), n_obs, "obs_std", sec, top), 1e-12)
         self.reward_scale = float(sec.get("reward_scale", 1.0))
+        self.terminal_reward = float(sec.get("terminal_reward", 0.0))
         term = sec.get("terminate")
         if term is not None:
             if not isinstance(term, dict) or not isinstance(term.get("obs"), int) or \
@@ -167,6 +169,8 @@ class DiagramEnv(gym.Env):
         raw = self._raw_obs()
         reward = float(self.sim.sig[self._reward_slice][0]) * self.reward_scale
         terminated = bool(self._term is not None and abs(raw[self._term[0]]) > self._term[1])
+        if terminated:
+            reward += self.terminal_reward
         truncated = self._steps >= self.max_steps
         return self._obs(raw), reward, terminated, truncated, {"t": self.sim.t}
 

@@ -47,7 +47,7 @@ from .policy import Policy, from_torch, pack
 from .replay import PrioritizedReplay, beta_schedule
 
 TRAINING_KEYS = ("agent", "scenario", "episodes", "preset", "config", "prioritized", "per", "chunk_agent_steps",
-                 "reward_scale", "terminate", "terminal_reward",
+                 "reward_scale", "terminate", "terminal_reward", "init_linear",
                  "obs_names", "obs_mean", "obs_std", "action_names", "action_scale", "action_offset")
 PER_KEYS = ("alpha", "beta0", "eps", "beta_updates")
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -74,6 +74,7 @@ class TrainingSpec:
     terminate_index: int | None = None
     terminate_limit: float = math.inf
     terminal_reward: float = 0.0
+    init_linear: list[list[float]] | None = None
     obs_names: list[str] | None = None
     obs_mean: list[float] | float = 0.0
     obs_std: list[float] | float = 1.0
@@ -159,8 +160,15 @@ def training_spec(diagram: str) -> TrainingSpec:
     terminal_reward = val("terminal_reward", "numbers", 0.0)
     if isinstance(reward_scale, list) or isinstance(terminal_reward, list):
         raise DiagramError("training 'reward_scale' and 'terminal_reward' are single numbers", top)
+    init_linear = sec.get("init_linear")
+    if init_linear is not None and not (isinstance(init_linear, list) and init_linear and all(
+            isinstance(r, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+            for r in init_linear)):
+        raise DiagramError("training 'init_linear' must be a matrix (one row of gains per action)",
+                           value_loc(sec, "init_linear", top))
     return TrainingSpec(
         agent=agent, reward_scale=reward_scale, terminal_reward=terminal_reward,
+        init_linear=None if init_linear is None else [[float(v) for v in r] for r in init_linear],
         terminate_index=term.get("obs") if term else None,
         terminate_limit=float(term["limit"]) if term else math.inf,
         scenario=None if scenario is None else os.path.join(os.path.dirname(os.path.abspath(diagram)), scenario),
@@ -202,7 +210,7 @@ class Trainer:
     def __init__(self, diagram: str, out_dir: str, *, seed: int | None = None, episodes: int | None = None,
                  scenario: str | None = None, td3_overrides: dict[str, Any] | None = None,
                  overrides: dict[str, Any] | None = None, prioritized: bool | None = None,
-                 reward_kind: str | None = None) -> None:
+                 reward_kind: str | None = None, from_scratch: bool = False) -> None:
         import torch
         from .td3 import TD3, TD3Config
 
@@ -226,6 +234,8 @@ class Trainer:
             spec.episodes = int(episodes)
         if prioritized is not None:
             spec.prioritized = bool(prioritized)
+        if from_scratch:
+            spec.init_linear = None
         cfg_over = dict(spec.config)
         if "hidden" in cfg_over:
             cfg_over["hidden"] = tuple(cfg_over["hidden"])
@@ -244,6 +254,13 @@ class Trainer:
         self.action_scale = _vec(spec.action_scale, self.act_dim, "action_scale")
         self.action_offset = _vec(spec.action_offset, self.act_dim, "action_offset")
 
+        if spec.init_linear is not None:
+            gains = np.array(spec.init_linear, dtype=float)
+            if gains.shape != (self.act_dim, self.obs_dim):
+                raise ValueError(f"training 'init_linear' is {gains.shape[0]} x {gains.shape[1]}, the policy needs "
+                                 f"{self.act_dim} x {self.obs_dim} (one row per action, one column per observation)")
+            embed_linear(self.td3.actor, gains * self.obs_std[None, :] / self.action_scale[:, None])
+            self.td3.actor_target.load_state_dict(self.td3.actor.state_dict())
         self.episode_index = 0
         init_path = os.path.join(self.out_dir, "policy_init.npz")
         self.policy().save(init_path)
@@ -481,6 +498,36 @@ class Trainer:
         finally:
             bar.close()
         return self.curves
+
+
+def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:
+    """Set a ReLU actor (Linear, ReLU, ..., Linear, Tanh) to a(o) = tanh(K o) on the normalised
+    observation, plus the rest of its Glorot initialisation scaled by ``residual`` (so that every
+    unit can still learn). Units 2j and 2j+1 of each hidden layer carry relu(±(K o)_j) and the
+    output takes their difference: relu(x) − relu(−x) = x. Needs hidden widths ≥ 2 × actions."""
+    import torch
+    from torch import nn
+    linears = [mod for mod in actor if isinstance(mod, nn.Linear)]
+    m, d = k_norm.shape
+    if any(lin.out_features < 2 * m for lin in linears[:-1]):
+        raise ValueError(f"init_linear needs hidden layers of at least {2 * m} units")
+    k = torch.as_tensor(k_norm, dtype=linears[0].weight.dtype)
+    with torch.no_grad():
+        for index, lin in enumerate(linears):
+            lin.weight.mul_(residual)
+            lin.bias.zero_()
+            w = lin.weight
+            if index == 0:
+                w[0:2 * m:2, :] = k
+                w[1:2 * m:2, :] = -k
+            elif index < len(linears) - 1:
+                w[:2 * m, :] = 0.0
+                w[:2 * m, :2 * m] = torch.eye(2 * m, dtype=w.dtype)
+            else:
+                w[:, :2 * m] = 0.0
+                for j in range(m):
+                    w[j, 2 * j] = 1.0
+                    w[j, 2 * j + 1] = -1.0
 
 
 def write_curves(curves: list[dict[str, Any]], out_dir: str, attrs: dict[str, Any]) -> None:

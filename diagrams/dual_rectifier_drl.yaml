@@ -177,6 +177,14 @@ training:
   action_names: [u_drl_v, u_qrl_v, u_qrl1_v]
   action_scale: [150, 1000, 1000]
   action_offset: [0, 0, 0]
+  # warm start (blocksim train --from-scratch ignores it): the actor starts as tanh(K o), K the
+  # PI loops' gains in the agent's terms (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc
+  # - (id + id1)/2), U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
+  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm
+  init_linear:
+    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9]
+    - [0, -1.8, 0, 0, -50, 0, -1.696, 0]
+    - [0, 0, -1.8, 0, 0, -50, 0, -1.696]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block
@@ -186,3 +194,4 @@ environment:
   obs_std: [50, 50, 50, 2, 2, 2, 300, 300]
   reward_scale: 0.01
   terminate: {obs: 0, limit: 500}
+  terminal_reward: -100

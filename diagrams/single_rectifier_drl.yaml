@@ -150,6 +150,11 @@ training:
   action_names: [u_drl_v, u_qrl_v]
   action_scale: [150, 1000]
   action_offset: [0, 0]
+  # warm start (blocksim train --from-scratch ignores it): the PI loops' gains in the agent's terms
+  # (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc - id), U_qRL = -Kc e_iq - Ki int e_iq - w L id
+  init_linear:
+    - [0.972, 0, 15.3, 0, -1.8]
+    - [0, -1.8, 0, -50, -1.696]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block
@@ -159,3 +164,4 @@ environment:
   obs_std: [50, 50, 2, 2, 300]
   reward_scale: 0.01
   terminate: {obs: 0, limit: 500}
+  terminal_reward: -100

@@ -1,0 +1,133 @@
+#!/usr/bin/env python
+"""Compare the shipped DRL agents with the PI baseline and write docs/results.md with its figures.
+
+For each scenario: ``blocksim compare`` of the PI and the DRL diagram (dual, and single for the
+stable condition), the stable condition's metrics of the DRL diagram, and the training curves
+of the runs named on the command line (the shipped policies' runs and the ablation). The text
+before the generated part is ``docs/results.intro.md``.
+Run: ``.venv/bin/python scripts/results_drl.py --curves NAME=DIR ... --ablation NAME=DIR ...``
+(about 3 minutes on 2 cores).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCENARIOS = [("stable_flat", "the stable condition (training never sees it: it trains on all_situation)"),
+             ("all_situation", "the training scenario (neutral section placed by seed 0)"),
+             ("grid_voltage", "unseen process 1: catenary steps 27.5 → 19 → 27.5 → 29 kV"),
+             ("extreme_load", "unseen process 2: 0 → 275 km/h on +30 ‰ and back on −30 ‰")]
+
+
+def sh(cmd: list[str]) -> str:
+    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"command failed ({out.returncode}): {' '.join(cmd)}\n{out.stdout}\n{out.stderr}")
+    return out.stdout
+
+
+def read_curve(folder: str) -> list[dict[str, float]]:
+    with open(os.path.join(folder, "training.csv")) as fh:
+        return [{k: (v == "True") if v in ("True", "False") else float(v) for k, v in row.items()}
+                for row in csv.DictReader(fh)]
+
+
+def convergence(rows: list[dict[str, float]], window: int = 5, tol: float = 0.1) -> tuple[int, float]:
+    """First episode (1-based) after which the moving average of the episode reward over
+    ``window`` episodes stays within ``tol`` (relative) of its final value, and the wall time
+    spent up to it."""
+    r = np.array([row["reward"] for row in rows])
+    if r.size < window:
+        return r.size, float(sum(row["wall_s"] for row in rows))
+    ma = np.convolve(r, np.ones(window) / window, mode="valid")
+    final = ma[-1]
+    ok = np.abs(ma - final) <= tol * abs(final)
+    k = len(ok) - 1
+    while k > 0 and ok[k - 1]:
+        k -= 1
+    episode = k + window
+    return episode, float(sum(row["wall_s"] for row in rows[:episode]))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--curves", nargs="*", default=[], metavar="NAME=DIR", help="training runs to plot")
+    ap.add_argument("--ablation", nargs="*", default=[], metavar="NAME=DIR", help="ablation runs (equal budgets)")
+    ap.add_argument("--out", default="docs/results.md")
+    args = ap.parse_args()
+    exe = [sys.executable, os.path.join(REPO, "cli.py")]
+    figs = os.path.join(REPO, "docs", "figures")
+    os.makedirs(figs, exist_ok=True)
+    parts: list[str] = []
+
+    parts.append("## Stable condition: the study's DRL row\n")
+    for name in ("dual_rectifier_drl", "single_rectifier_drl"):
+        h5 = f"runs/{name}-stable_flat.h5"
+        cmd = ["blocksim", "run", f"diagrams/{name}.yaml", "--scenario", "stable_flat", "--out", h5, "--no-progress"]
+        text = sh(exe + cmd[1:])
+        parts.append(f"```\n{' '.join(cmd)}\n```\n\n```\n{text.rstrip()}\n```\n")
+
+    parts.append("## DRL against PI, one scenario at a time\n")
+    for scen, what in SCENARIOS:
+        png = f"docs/figures/compare-{scen}.png"
+        cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
+               "--scenario", scen, "--seed", "0", "--out", "runs/compare", "-o", png, "--markdown"]
+        text = sh(exe + cmd[1:])
+        table = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+        parts.append(f"### {scen}: {what}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
+                     f"![u_dc and primary current, PI and DRL](figures/compare-{scen}.png)\n")
+        print(scen, flush=True)
+    scen = "stable_flat"
+    png = f"docs/figures/compare-single-{scen}.png"
+    cmd = ["blocksim", "compare", "diagrams/single_rectifier_pi.yaml", "diagrams/single_rectifier_drl.yaml",
+           "--scenario", scen, "--out", "runs/compare", "-o", png, "--markdown"]
+    text = sh(exe + cmd[1:])
+    table = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+    parts.append(f"### single rectifier, {scen}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
+                 f"![u_dc, PI and DRL, one converter](figures/compare-single-{scen}.png)\n")
+
+    if args.curves:
+        parts.append("## Training curves\n")
+        for item in args.curves:
+            name, _, folder = item.partition("=")
+            rows = read_curve(folder)
+            dst = f"docs/figures/training-{name}.png"
+            shutil.copyfile(os.path.join(folder, "training.png"), os.path.join(REPO, dst))
+            wall = sum(r["wall_s"] for r in rows)
+            steps = sum(r["sim_time_s"] for r in rows) / 1e-3
+            parts.append(f"**{name}** (`{folder}`): {len(rows)} episodes, {steps:.0f} agent steps, "
+                         f"{wall / 60:.1f} min of wall time; last episode reward {rows[-1]['reward']:.1f}, "
+                         f"mean |e_udc| {rows[-1]['udc_abs_error_mean_v']:.1f} V\n\n![training curve]({dst[5:]})\n")
+    if args.ablation:
+        parts.append("## Ablation (the study's Table III), equal budgets and seeds\n")
+        parts.append("| variant | episodes | convergence episode | convergence wall time (min) | final episode reward | "
+                     "final mean \\|e_udc\\| (V) | best episode reward |\n|---|---|---|---|---|---|---|")
+        for item in args.ablation:
+            name, _, folder = item.partition("=")
+            rows = read_curve(folder)
+            ep, wall = convergence(rows)
+            parts.append(f"| {name} | {len(rows)} | {ep} | {wall / 60:.1f} | {rows[-1]['reward']:.1f} | "
+                         f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {max(r['reward'] for r in rows):.1f} |")
+        parts.append("\nConvergence: the first episode after which the 5-episode moving average of the "
+                     "episode reward stays within 10 % of its final value. Rewards of the unified and "
+                     "the shaped variants are on different scales (different weights); the mean voltage "
+                     "error compares them.\n")
+
+    intro_path = os.path.join(REPO, os.path.splitext(args.out)[0] + ".intro.md")
+    with open(intro_path, encoding="utf-8") as fh:
+        intro = fh.read().rstrip() + "\n"
+    with open(os.path.join(REPO, args.out), "w", encoding="utf-8") as fh:
+        fh.write(intro + "\n" + "\n".join(parts))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,7 +1,7 @@
 # CRH5 traction power unit (the plant of dual_rectifier_pi.yaml, unchanged) under one TD3 agent
 # that replaces the voltage loop and all four current PIs (the study's DRL control): every 1 ms
 # it observes the DC-link voltage error, both converters' q-axis current errors, their
-# integrals and both d-axis currents (8 numbers), and acts with one shared d-axis compensation
+# integrals, both d-axis currents and the DC-link power demand (9 numbers), and acts with one shared d-axis compensation
 # U_dRL (u_d* = e_d - U_dRL for both converters) and one q-axis voltage per converter
 # (u_q* = U_qRL, U_qRL1). The policy file is shipped in policies/; `blocksim train` makes a new
 # one from the 'training' section below. Scenarios: the same files as the PI diagram.
@@ -75,14 +75,14 @@ blocks:
   load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
   ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   cb:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
-  # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1], actions [U_dRL, U_qRL, U_qRL1]
+  # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1, P], actions [U_dRL, U_qRL, U_qRL1]
   e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
   e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
-  id:     {type: routing.Mux, params: {n_inputs: 2}}
+  extra:  {type: routing.Mux, params: {n_inputs: 3}}
   err:    {type: routing.Mux, params: {n_inputs: 2}}
   reward: {type: controllers.Reward, params: {shaped: shaped_reward}, sample_time: ts_agent_s}
-  agent:  {type: controllers.DRLAgent, params: {policy: policies/dual_rectifier_drl.npz, n_extra: 2, hold: level,
+  agent:  {type: controllers.DRLAgent, params: {policy: policies/dual_rectifier_drl.npz, n_extra: 3, hold: level,
                                                 integral_limit: 50, record_steps: 1000},
            sample_time: ts_agent_s}
   act:    {type: routing.Demux, params: {n_outputs: 3}}
@@ -100,7 +100,7 @@ connections:
   - seq.open -> pll.hold
   - seq.udc_ref_v -> e_udc.u1
   - seq.hold -> agent.hold
-  - p_load.y -> load.p_w
+  - p_load.y -> [load.p_w, extra.u3]
   - pll.vd -> [ca.ed, cb.ed]
   - pll.theta -> [ca.theta, cb.theta]
   - i_split.y1 -> [ca.i, ba.i]
@@ -134,13 +134,13 @@ connections:
   - p_sum.y -> p_ramp.u
   - ca.iq -> iq.u1
   - cb.iq -> iq.u2
-  - ca.id -> id.u1
-  - cb.id -> id.u2
+  - ca.id -> extra.u1
+  - cb.id -> extra.u2
   - iq.y -> e_iq.u
   - e_udc.y -> [err.u1, reward.e_udc]
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
-  - id.y -> agent.extra
+  - extra.y -> agent.extra
   - reward.r -> agent.reward
   - agent.action -> act.u
   - act.y1 -> [ca.u_drl, cb.u_drl]
@@ -163,35 +163,40 @@ training:
   scenario: scenarios/all_situation.yaml
   episodes: 40
   preset: study                       # TD3Config.study() (MathWorks rlTD3Agent values) or authors
-  config: {hidden: [64, 32]}          # TD3Config overrides
+  # TD3Config overrides of the study preset, for the warm start (docs/training.md): the critic
+  # learns the warm-started controller's values for 50,000 updates before the actor moves, the
+  # actor moves 100x slower than the study's 1e-3 (a 1e-3 Adam step is 1 V of U_qRL per update,
+  # which this plant does not tolerate), the exploration stays at 0.02 so the critic keeps
+  # seeing the actions' effect
+  config: {hidden: [64, 32], actor_lr: 1.0e-5, actor_starts: 50000, explore_std: 0.02, explore_std_decay: 0.0}
   prioritized: true                   # PER (sum tree); false: uniform replay
   per: {alpha: 0.6, beta0: 0.4, eps: 1.0e-6, beta_updates: 500000}   # beta: beta0 -> 1 over this many updates
   chunk_agent_steps: 10               # agent steps per compiled chunk (the actor is written back after each)
-  reward_scale: 0.01                  # the reward block's r (in [-108, 0]) times this is what TD3 sees
+  reward_scale: 0.001                 # the reward block's r (in [-108, 0]) times this is what TD3 sees
   terminate: {obs: 0, limit: 500}     # the episode ends when |U_dc* - u_dc| > 500 V (pulses released)
-  terminal_reward: -100               # added to the last reward then: ~ the worst reward over ~100 steps
+  terminal_reward: -10                # added to the last (scaled) reward then: ~ the worst reward over ~100 steps
   # the policy's observation normalisation (the statistics stored with it) and action scaling
-  obs_names: [e_udc_v, e_iq_a, e_iq1_a, int_e_udc_vs, int_e_iq_as, int_e_iq1_as, id_a, id1_a]
-  obs_mean: [0, 0, 0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 50, 2, 2, 2, 300, 300]
+  obs_names: [e_udc_v, e_iq_a, e_iq1_a, int_e_udc_vs, int_e_iq_as, int_e_iq1_as, id_a, id1_a, p_load_w]
+  obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
+  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 1000000]
   action_names: [u_drl_v, u_qrl_v, u_qrl1_v]
   action_scale: [150, 1000, 1000]
   action_offset: [0, 0, 0]
   # warm start (blocksim train --from-scratch ignores it): the actor starts as tanh(K o), K the
   # PI loops' gains in the agent's terms (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc
-  # - (id + id1)/2), U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
-  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm
+  # + P/e_d - (id + id1)/2), U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
+  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm, e_d = 2503 V (the load feed-forward P/e_d per bridge)
   init_linear:
-    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9]
-    - [0, -1.8, 0, 0, -50, 0, -1.696, 0]
-    - [0, 0, -1.8, 0, 0, -50, 0, -1.696]
+    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9, 7.19e-4]
+    - [0, -1.8, 0, 0, -50, 0, -1.696, 0, 0]
+    - [0, 0, -1.8, 0, 0, -50, 0, -1.696, 0]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block
   reward: reward.r
   period_s: ts_agent_s
-  obs_mean: [0, 0, 0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 50, 2, 2, 2, 300, 300]
-  reward_scale: 0.01
+  obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
+  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 1000000]
+  reward_scale: 0.001
   terminate: {obs: 0, limit: 500}
-  terminal_reward: -100
+  terminal_reward: -10

@@ -166,3 +166,18 @@ def test_training_section_errors_name_the_line(tmp_path):
     path.write_text((tmp_path / "d.yaml").read_text().replace("agent: agent\n  episodes", "agent: act\n  episodes"))
     with pytest.raises(DiagramError, match="'act' is not a controllers.DRLAgent"):
         training_spec(str(path))
+
+
+def test_init_linear_starts_the_actor_at_the_given_gains(tmp_path):
+    gains = [[0.8, 0.0, 1.5, 0.0], [0.0, -0.6, 0.0, 0.4]]          # physical units: action = K obs
+    path = _write(tmp_path)
+    body = open(path).read().replace("  terminal_reward: -10\n",
+                                     f"  terminal_reward: -10\n  init_linear: {gains}\n")
+    open(path, "w").write(body)
+    tr = Trainer(path, str(tmp_path / "o"), seed=0, episodes=1)
+    obs = np.random.default_rng(0).normal(0, 0.5, (50, 4))
+    std, scale = np.array([1, 1, .5, .5]), np.array([2.0, 2.0])
+    want = scale * np.tanh((obs / std) @ (np.array(gains) * std[None, :] / scale[:, None]).T)
+    np.testing.assert_allclose(forward(tr.policy(), obs), want, atol=4e-3)
+    scratch = Trainer(path, str(tmp_path / "s"), seed=0, episodes=1, from_scratch=True)
+    assert np.max(np.abs(forward(scratch.policy(), obs) - want)) > 0.1     # the Glorot start is something else

@@ -1,0 +1,81 @@
+#!/usr/bin/env python
+"""Pick the policy to ship from a training run: evaluate every ``policy_epNNNN.npz`` of the run's
+folder deterministically (the agent in ``policy`` mode, no exploration) on one scenario and seed,
+print each one's IAE and peak of |U_dc*(t) − u_dc| while the pulses are enabled, and copy the
+one with the smallest IAE (among those that never left ±500 V) to ``--to``.
+
+Run: ``.venv/bin/python scripts/select_policy.py DIAGRAM RUN_DIR --to diagrams/policies/NAME.npz
+[--scenario all_situation] [--seed 0] [--every 1]``.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import shutil
+import sys
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+
+def main() -> int:
+    import blocksim
+    from controllers.policy import Policy, pack
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("diagram")
+    ap.add_argument("run_dir")
+    ap.add_argument("--to", help="copy the best policy file here")
+    ap.add_argument("--scenario", default="all_situation")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--every", type=int, default=1, help="evaluate every n-th episode's policy")
+    ap.add_argument("--agent", default="agent")
+    args = ap.parse_args()
+    files = sorted(glob.glob(os.path.join(args.run_dir, "policy_ep*.npz")))[::args.every]
+    init = os.path.join(args.run_dir, "policy_init.npz")
+    if os.path.isfile(init):
+        files = [init] + files
+    if not files:
+        raise SystemExit(f"no policy_ep*.npz in {args.run_dir}")
+    model = blocksim.load(args.diagram, {f"{args.agent}.policy": os.path.abspath(files[0])}, scenario=args.scenario,
+                          seed=args.seed)
+    sim = model.compile()
+    node = sim._by_path[args.agent]
+    lay = node.block.layout()
+    p_pol = sim.p[node.p_slice[0] + lay["policy"].start:node.p_slice[0] + lay["policy"].stop]
+    udc, ref, hold = (sim._signal_slice(s) for s in ("dc.udc", "seq.udc_ref_v", "seq.hold"))
+    n_steps = int(round(sim.stop_time / sim.dt))
+    chunk = int(round(1e-3 / sim.dt))
+    results = []
+    for path in files:
+        p_pol[:] = pack(Policy.load(path))
+        sim.reset(args.seed)
+        iae, peak, lost = 0.0, 0.0, False
+        for _ in range(n_steps // chunk):
+            sim.advance(chunk)
+            if sim.sig[hold][0] < 0.5:
+                e = abs(sim.sig[ref][0] - sim.sig[udc][0])
+                iae += e * chunk * sim.dt
+                peak = max(peak, e)
+                if e > 500:
+                    lost = True
+                    break
+        results.append((path, iae, peak, lost))
+        print(f"{os.path.basename(path):22s} IAE {iae:9.2f} V·s  peak {peak:7.1f} V{'  LOST (>500 V)' if lost else ''}",
+              flush=True)
+    ok = [r for r in results if not r[3]]
+    if not ok:
+        raise SystemExit("every policy lost the link")
+    best = min(ok, key=lambda r: r[1])
+    print(f"best: {best[0]} (IAE {best[1]:.2f} V·s, peak {best[2]:.1f} V; scenario {args.scenario}, seed {args.seed})")
+    if args.to:
+        shutil.copyfile(best[0], args.to)
+        print(f"copied to {args.to}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -267,7 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per", choices=["on", "off"], help="prioritized replay on or off (default: the diagram's)")
     p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
     p.add_argument("--from-scratch", action="store_true",
-                   help="ignore the training section's init_linear: the actor starts from its Glorot initialisation")
+                   help="the study's method: ignore the training section's init_linear and its TD3 overrides "
+                        "(the actor starts from its Glorot initialisation, the preset's values hold)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p)
     p.set_defaults(func=cmd_train)

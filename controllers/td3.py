@@ -173,6 +173,13 @@ class TD3Config:
     MathWorks' behaviour of learning as soon as a mini-batch is available)."""
     updates_per_step: int = 1
     """Calls of :meth:`TD3.update` per agent step once learning has started (study: 1)."""
+    bc_alpha: float | None = None
+    """TD3+BC's regulariser (Fujimoto and Gu 2021), off in both presets: when set, the actor
+    loss is -lambda * mean Q1(s, pi(s)) + mean (pi(s) - a)^2 (mean over batch and actions) with
+    lambda = bc_alpha / mean |Q1(s, pi(s))| (a the replayed actions). It keeps a warm-started
+    actor near the actions its data came from while the critic's action-gradient is still poor
+    (the paper's value 2.5 is for actions spread over [-1, 1]; a near-deterministic buffer's
+    (pi - a)^2 is ~ noise std^2, so the balance needs a far smaller value)."""
     actor_starts: int = 0
     """Critic updates before the first actor update (study: 0). With an actor initialised to a
     known controller (``training.init_linear``) a fresh critic's first gradients would undo it;
@@ -200,6 +207,7 @@ class TD3Config:
             "explore_std_min": self.explore_std_min >= 0, "buffer_size": self.buffer_size >= 1,
             "batch_size": self.batch_size >= 1, "learning_starts": self.learning_starts >= 0,
             "updates_per_step": self.updates_per_step >= 0, "actor_starts": self.actor_starts >= 0,
+            "bc_alpha": self.bc_alpha is None or self.bc_alpha > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -500,7 +508,13 @@ class TD3:
         actor_loss_value = float("nan")
         actor_updated = self.critic_updates % cfg.policy_delay == 0 and self.critic_updates > cfg.actor_starts
         if actor_updated:
-            actor_loss = -self.critic.q1(obs, self.actor(obs)).mean()
+            pi = self.actor(obs)
+            q_pi = self.critic.q1(obs, pi)
+            if cfg.bc_alpha is None:
+                actor_loss = -q_pi.mean()
+            else:
+                lam = cfg.bc_alpha / q_pi.abs().mean().detach().clamp_min(1e-12)
+                actor_loss = -lam * q_pi.mean() + (pi - act).square().mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward(inputs=self._actor_params)
             if cfg.grad_clip is not None:
@@ -569,6 +583,7 @@ def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_d
     """Median seconds per :meth:`TD3.update` on random data (study preset otherwise)."""
     if threads is not None:
         torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)      # as the trainer does (controllers/train.py)
     agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(
         {"batch_size": batch_size, "hidden": hidden}))
     rng = np.random.default_rng(0)

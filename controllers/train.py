@@ -217,6 +217,10 @@ class Trainer:
         # one thread: the networks are small (64-32), so more threads add overhead, and a fixed
         # thread count keeps a run bit-reproducible
         torch.set_num_threads(1)
+        # flush subnormal floats to zero: with small rewards and the warm start's 1 % residual
+        # weights, Adam's moments and the gradients of the quiet units reach the subnormal range,
+        # where CPU arithmetic is ~15x slower (28 ms against 1.7 ms per update, measured)
+        torch.set_flush_denormal(True)
 
         self.diagram = os.path.abspath(diagram)
         self.out_dir = os.path.abspath(out_dir)
@@ -235,7 +239,10 @@ class Trainer:
         if prioritized is not None:
             spec.prioritized = bool(prioritized)
         if from_scratch:
+            # the study's method: the Glorot start and the preset as it is (the section's config
+            # overrides serve the warm start; only the network sizes are kept)
             spec.init_linear = None
+            spec.config = {k: v for k, v in spec.config.items() if k == "hidden"}
         cfg_over = dict(spec.config)
         if "hidden" in cfg_over:
             cfg_over["hidden"] = tuple(cfg_over["hidden"])

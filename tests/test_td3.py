@@ -370,3 +370,23 @@ def test_state_dict_exact_resume():
         fresh.actor_updates, fresh.target_updates)
     x = np.ones(3)
     np.testing.assert_array_equal(ref.act(x, explore=True), fresh.act(x, explore=True))
+
+
+def test_bc_regulariser_pulls_the_actor_to_the_replayed_actions():
+    """With bc_alpha tiny the actor loss is the behaviour-cloning term alone: actor updates make
+    pi(s) approach the batch's actions (here a fixed linear map of s)."""
+    cfg = TD3Config.study().with_overrides({"hidden": (16, 16), "bc_alpha": 1e-9, "policy_delay": 1,
+                                            "batch_size": 64, "grad_clip": None, "weight_decay": 0.0})
+    agent = TD3(3, 2, cfg)
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((64, 3))
+    act = np.tanh(obs @ np.array([[0.5, -0.2], [0.1, 0.3], [-0.4, 0.2]]))
+    batch = {"obs": obs, "action": act, "reward": np.zeros(64), "next_obs": obs, "terminated": np.zeros(64)}
+
+    def mse():
+        return float(np.mean((agent.act(obs, explore=False) - act) ** 2))
+
+    before = mse()
+    for _ in range(300):
+        agent.update(batch)
+    assert mse() < 0.1 * before

@@ -104,6 +104,7 @@ def format_table(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
     heads = [f"{h} ({u})" if u else h for _k, h, u in COLUMNS]
     cells = [[_cell(r.get(k)) for k, _h, _u in COLUMNS] for r in rows]
     if markdown:
+        heads = [h.replace("|", "\\|") for h in heads]
         lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
         lines += ["| " + " | ".join(c) + " |" for c in cells]
         return "\n".join(lines)

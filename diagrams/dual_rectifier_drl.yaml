@@ -172,9 +172,9 @@ training:
   prioritized: true                   # PER (sum tree); false: uniform replay
   per: {alpha: 0.6, beta0: 0.4, eps: 1.0e-6, beta_updates: 500000}   # beta: beta0 -> 1 over this many updates
   chunk_agent_steps: 10               # agent steps per compiled chunk (the actor is written back after each)
-  reward_scale: 0.001                 # the reward block's r (in [-108, 0]) times this is what TD3 sees
+  reward_scale: 1.0                   # the reward block's r (in [-108, 0]) times this is what TD3 sees
   terminate: {obs: 0, limit: 500}     # the episode ends when |U_dc* - u_dc| > 500 V (pulses released)
-  terminal_reward: -10                # added to the last (scaled) reward then: ~ the worst reward over ~100 steps
+  terminal_reward: -1000              # added to the last (scaled) reward then: ~ the worst reward over 10 steps
   # the policy's observation normalisation (the statistics stored with it) and action scaling
   obs_names: [e_udc_v, e_iq_a, e_iq1_a, int_e_udc_vs, int_e_iq_as, int_e_iq1_as, id_a, id1_a, p_load_w]
   obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
@@ -197,6 +197,6 @@ environment:
   period_s: ts_agent_s
   obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
   obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 1000000]
-  reward_scale: 0.001
+  reward_scale: 1.0
   terminate: {obs: 0, limit: 500}
-  terminal_reward: -10
+  terminal_reward: -1000

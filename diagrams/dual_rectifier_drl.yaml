@@ -1,7 +1,7 @@
 # CRH5 traction power unit (the plant of dual_rectifier_pi.yaml, unchanged) under one TD3 agent
 # that replaces the voltage loop and all four current PIs (the study's DRL control): every 1 ms
 # it observes the DC-link voltage error, both converters' q-axis current errors, their
-# integrals, both d-axis currents and the DC-link power demand (9 numbers), and acts with one shared d-axis compensation
+# integrals, both d-axis currents and P/e_d, the power demand over the grid voltage's d component (9 numbers), and acts with one shared d-axis compensation
 # U_dRL (u_d* = e_d - U_dRL for both converters) and one q-axis voltage per converter
 # (u_q* = U_qRL, U_qRL1). The policy file is shipped in policies/; `blocksim train` makes a new
 # one from the 'training' section below. Scenarios: the same files as the PI diagram.
@@ -75,12 +75,15 @@ blocks:
   load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
   ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   cb:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
-  # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1, P], actions [U_dRL, U_qRL, U_qRL1]
+  # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1, P/e_d], actions [U_dRL, U_qRL, U_qRL1]
   e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
   e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
   extra:  {type: routing.Mux, params: {n_inputs: 3}}
   err:    {type: routing.Mux, params: {n_inputs: 2}}
+  # P/e_d, the load current the PI's feed-forward divides out (e_d floored at 1 kV: it is 0 in a neutral section)
+  vd_lo:  {type: math.Saturation, params: {lower: 1000, upper: 1.0e9}, sample_time: ts_agent_s}
+  i_ff:   {type: math.Product, params: {ops: "*/"}, sample_time: ts_agent_s}
   reward: {type: controllers.Reward, params: {shaped: shaped_reward}, sample_time: ts_agent_s}
   agent:  {type: controllers.DRLAgent, params: {policy: policies/dual_rectifier_drl.npz, n_extra: 3, hold: level,
                                                 integral_limit: 50, record_steps: 1000},
@@ -100,8 +103,8 @@ connections:
   - seq.open -> pll.hold
   - seq.udc_ref_v -> e_udc.u1
   - seq.hold -> agent.hold
-  - p_load.y -> [load.p_w, extra.u3]
-  - pll.vd -> [ca.ed, cb.ed]
+  - p_load.y -> [load.p_w, i_ff.u1]
+  - pll.vd -> [ca.ed, cb.ed, vd_lo.u]
   - pll.theta -> [ca.theta, cb.theta]
   - i_split.y1 -> [ca.i, ba.i]
   - i_split.y2 -> [cb.i, bb.i]
@@ -140,6 +143,8 @@ connections:
   - e_udc.y -> [err.u1, reward.e_udc]
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
+  - vd_lo.y -> i_ff.u2
+  - i_ff.y -> extra.u3
   - extra.y -> agent.extra
   - reward.r -> agent.reward
   - agent.action -> act.u
@@ -176,18 +181,18 @@ training:
   terminate: {obs: 0, limit: 500}     # the episode ends when |U_dc* - u_dc| > 500 V (pulses released)
   terminal_reward: -1000              # added to the last (scaled) reward then: ~ the worst reward over 10 steps
   # the policy's observation normalisation (the statistics stored with it) and action scaling
-  obs_names: [e_udc_v, e_iq_a, e_iq1_a, int_e_udc_vs, int_e_iq_as, int_e_iq1_as, id_a, id1_a, p_load_w]
+  obs_names: [e_udc_v, e_iq_a, e_iq1_a, int_e_udc_vs, int_e_iq_as, int_e_iq1_as, id_a, id1_a, p_over_ed_a]
   obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 1000000]
+  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 300]
   action_names: [u_drl_v, u_qrl_v, u_qrl1_v]
   action_scale: [150, 1000, 1000]
   action_offset: [0, 0, 0]
   # warm start (blocksim train --from-scratch ignores it): the actor starts as tanh(K o), K the
   # PI loops' gains in the agent's terms (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc
-  # + P/e_d - (id + id1)/2), U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
-  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm, e_d = 2503 V (the load feed-forward P/e_d per bridge)
+  # + P/e_d - (id + id1)/2), with P/e_d observed, U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
+  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm (P/e_d: the load feed-forward current per bridge)
   init_linear:
-    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9, 7.19e-4]
+    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9, 1.8]
     - [0, -1.8, 0, 0, -50, 0, -1.696, 0, 0]
     - [0, 0, -1.8, 0, 0, -50, 0, -1.696, 0]
 environment:
@@ -196,7 +201,7 @@ environment:
   reward: reward.r
   period_s: ts_agent_s
   obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 1000000]
+  obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 300]
   reward_scale: 1.0
   terminate: {obs: 0, limit: 500}
   terminal_reward: -1000

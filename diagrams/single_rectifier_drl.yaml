@@ -1,7 +1,7 @@
 # One CRH5 4-quadrant converter (the plant of single_rectifier_pi.yaml, unchanged) under one
 # TD3 agent that replaces its voltage loop and both current PIs: every 1 ms it observes the
-# DC-link voltage error, the q-axis current error, their integrals, the d-axis current and the
-# DC-link power demand (6 numbers) and acts with U_dRL (u_d* = e_d - U_dRL) and U_qRL (u_q* = U_qRL). The dual
+# DC-link voltage error, the q-axis current error, their integrals, the d-axis current and P/e_d,
+# the power demand over the grid voltage's d component (6 numbers) and acts with U_dRL (u_d* = e_d - U_dRL) and U_qRL (u_q* = U_qRL). The dual
 # version, and the reasons for each choice, are in dual_rectifier_drl.yaml and docs/training.md.
 blocksim: 1
 name: single_rectifier_drl
@@ -68,11 +68,14 @@ blocks:
   p_load: {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
   load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
   ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
-  # the agent: observation [e_udc, e_iq, their integrals, i_d, P], actions [U_dRL, U_qRL]
+  # the agent: observation [e_udc, e_iq, their integrals, i_d, P/e_d], actions [U_dRL, U_qRL]
   e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
   e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
   err:    {type: routing.Mux, params: {n_inputs: 2}}
   extra:  {type: routing.Mux, params: {n_inputs: 2}}
+  # P/e_d, the load current the PI's feed-forward divides out (e_d floored at 1 kV: it is 0 in a neutral section)
+  vd_lo:  {type: math.Saturation, params: {lower: 1000, upper: 1.0e9}, sample_time: ts_agent_s}
+  i_ff:   {type: math.Product, params: {ops: "*/"}, sample_time: ts_agent_s}
   reward: {type: controllers.Reward, params: {shaped: shaped_reward}, sample_time: ts_agent_s}
   agent:  {type: controllers.DRLAgent, params: {policy: policies/single_rectifier_drl.npz, n_extra: 2, hold: level,
                                                 integral_limit: 50, record_steps: 1000},
@@ -89,8 +92,8 @@ connections:
   - seq.open -> pll.hold
   - seq.udc_ref_v -> e_udc.u1
   - seq.hold -> agent.hold
-  - p_load.y -> [load.p_w, extra.u2]
-  - pll.vd -> ca.ed
+  - p_load.y -> [load.p_w, i_ff.u1]
+  - pll.vd -> [ca.ed, vd_lo.u]
   - pll.theta -> ca.theta
   - xf.i -> [ca.i, ba.i]
   - ca.m -> ba.m
@@ -116,6 +119,8 @@ connections:
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
   - ca.id -> extra.u1
+  - vd_lo.y -> i_ff.u2
+  - i_ff.y -> extra.u2
   - extra.y -> agent.extra
   - reward.r -> agent.reward
   - agent.action -> act.u
@@ -151,16 +156,16 @@ training:
   terminate: {obs: 0, limit: 500}     # the episode ends when |U_dc* - u_dc| > 500 V (pulses released)
   terminal_reward: -1000              # added to the last (scaled) reward then: ~ the worst reward over 10 steps
   # the policy's observation normalisation (the statistics stored with it) and action scaling
-  obs_names: [e_udc_v, e_iq_a, int_e_udc_vs, int_e_iq_as, id_a, p_load_w]
+  obs_names: [e_udc_v, e_iq_a, int_e_udc_vs, int_e_iq_as, id_a, p_over_ed_a]
   obs_mean: [0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 2, 2, 300, 1000000]
+  obs_std: [50, 50, 2, 2, 300, 300]
   action_names: [u_drl_v, u_qrl_v]
   action_scale: [150, 1000]
   action_offset: [0, 0]
   # warm start (blocksim train --from-scratch ignores it): the PI loops' gains in the agent's terms
-  # (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc + 2P/e_d - id), U_qRL = -Kc e_iq - Ki int e_iq - w L id
+  # (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc + 2 P/e_d - id), U_qRL = -Kc e_iq - Ki int e_iq - w L id
   init_linear:
-    - [0.972, 0, 15.3, 0, -1.8, 1.438e-3]
+    - [0.972, 0, 15.3, 0, -1.8, 3.6]
     - [0, -1.8, 0, -50, -1.696, 0]
 environment:
   observation: [agent.obs]
@@ -168,7 +173,7 @@ environment:
   reward: reward.r
   period_s: ts_agent_s
   obs_mean: [0, 0, 0, 0, 0, 0]
-  obs_std: [50, 50, 2, 2, 300, 1000000]
+  obs_std: [50, 50, 2, 2, 300, 300]
   reward_scale: 1.0
   terminate: {obs: 0, limit: 500}
   terminal_reward: -1000

@@ -1,0 +1,25 @@
+"""The shipped DRL diagrams run their shipped policies inside the compiled schedule and hold the
+DC link: after the start-up (pulses released at ~0.05 s, the load ramping in) u_dc stays within
+the ±5 % band of 3600 V, and the agent acts (its actions are not the held zeros)."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import blocksim
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.mark.parametrize("name", ["dual_rectifier_drl", "single_rectifier_drl"])
+def test_shipped_policy_holds_the_link(name):
+    sim = blocksim.load(os.path.join(ROOT, "diagrams", f"{name}.yaml")).compile()
+    r = sim.run(stop_time=1.2, log=None)
+    t, udc, act = r.time, r["dc.udc"], r["agent.action"]
+    after = t >= 0.3
+    assert np.max(np.abs(udc[after] - 3600.0)) < 0.05 * 3600.0
+    assert np.max(np.abs(act[after, 0])) > 1.0          # U_dRL in volts: the policy is acting
+    held = t < 0.02                                     # pre-charge: pulses blocked, actions held at 0
+    assert np.all(act[held] == 0.0)

@@ -167,6 +167,14 @@ def find_scenario(name: str, diagram_dir: str) -> str:
     raise DiagramError(f"no scenario '{name}'{hint}", Location(name))
 
 
+def draw_scenario(path: str, seed: int) -> dict[str, float]:
+    """The values a scenario file's ``random`` section draws for ``seed``: what ``load(...,
+    scenario=path, seed=seed)`` merges into the parameters, without loading the diagram again
+    (a trainer or an environment redraws them at every episode)."""
+    data, _text = load_yaml_file(path)
+    return _draw_random(data, seed, Location(path, 1, 1))
+
+
 def _draw_random(data: MarkedDict, seed: int, stop: Location) -> dict[str, float]:
     """The scenario's ``random`` section: ``name: {uniform: [lo, hi]}`` or ``name: {choice: [a, b, ...]}``,
     drawn in order with numpy's default_rng(seed), so that a seed fixes the scenario."""

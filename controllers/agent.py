@@ -215,6 +215,21 @@ class DRLAgent(Block):
             z[j] = v
 
 
+def agent_views(sim, path: str) -> dict[str, np.ndarray]:
+    """Live views of the parts of a compiled DRLAgent that a trainer or an environment writes and
+    reads (``DRLAgent.layout``): in the parameter array ``mode`` (1), ``external`` (m), ``noise``
+    (C, m) and ``policy`` (the packed policy vector); in the discrete state ``count`` (1) and
+    ``record`` (C, row)."""
+    node = sim._by_path[path]
+    block = node.block
+    lay = block.layout()
+    p = sim.p[slice(*node.p_slice)]
+    z = sim.z[slice(*node.z_slice)]
+    return {"mode": p[lay["mode"]], "external": p[lay["external"]],
+            "noise": p[lay["noise"]].reshape(block.n_rec, block.n_act), "policy": p[lay["policy"]],
+            "count": z[lay["count"]], "record": z[lay["record"]].reshape(block.n_rec, block.row_length)}
+
+
 @register
 class Reward(Block):
     """The DRL reward: shaped (the study's equations (4) and (5)) or unified (fixed weights).

@@ -31,7 +31,10 @@ import numpy as np
 
 import blocksim
 from blocksim.errors import DiagramError, Location
+from blocksim.model import draw_scenario
 from blocksim.yamlio import key_loc, value_loc
+
+from .agent import agent_views
 
 ENV_KEYS = ("observation", "action", "low", "high", "reward", "period_s", "obs_mean", "obs_std", "reward_scale",
             "terminate", "terminal_reward")
@@ -110,9 +113,7 @@ class DiagramEnv(gym.Env):
 
         node = sim._by_path[action]
         if self._agent_action:
-            lay = node.block.layout()
-            p0 = node.p_slice[0]
-            self._ext = sim.p[p0 + lay["external"].start:p0 + lay["external"].stop]
+            self._ext = agent_views(sim, action)["external"]
             n_act = self._ext.size
             low, high = -np.ones(n_act), np.ones(n_act)
         else:
@@ -147,10 +148,10 @@ class DiagramEnv(gym.Env):
     # -- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if seed is not None:
-            drawn = blocksim.load(self.diagram, self.overrides, scenario=self.scenario, seed=seed).scenario
-            if drawn and drawn.get("random"):
-                self.sim.set_params(dict(drawn["random"]))
+        if seed is not None and self.model.scenario:
+            drawn = draw_scenario(self.model.scenario["file"], seed)
+            if drawn:
+                self.sim.set_params(drawn)
         self.sim.reset(seed if seed is not None else self.sim.seed)
         self._steps = 0
         if self._ext is not None:

@@ -41,8 +41,10 @@ import numpy as np
 
 import blocksim
 from blocksim.errors import DiagramError, Location
+from blocksim.model import draw_scenario
 from blocksim.yamlio import key_loc, value_loc
 
+from .agent import agent_views
 from .policy import Policy, from_torch, pack
 from .replay import PrioritizedReplay, beta_schedule
 
@@ -277,13 +279,10 @@ class Trainer:
         self.sim = self.model.compile()
         node = self.sim._by_path[spec.agent]
         block = self.model.blocks[spec.agent]
-        lay = node.block.layout()
-        p0, z0 = node.p_slice[0], node.z_slice[0]
-        self._p_noise = self.sim.p[p0 + lay["noise"].start:p0 + lay["noise"].stop].reshape(-1, self.act_dim)
-        self._p_policy = self.sim.p[p0 + lay["policy"].start:p0 + lay["policy"].stop]
-        self._z_count = self.sim.z[z0 + lay["count"].start:z0 + lay["count"].stop]
+        views = agent_views(self.sim, spec.agent)
+        self._p_noise, self._p_policy = views["noise"], views["policy"]
+        self._z_count, self._z_record = views["count"], views["record"]
         rows = node.block.n_rec
-        self._z_record = self.sim.z[z0 + lay["record"].start:z0 + lay["record"].stop].reshape(rows, -1)
         self.agent_period_s = float(node.block.pack()[0])
         if rows < spec.chunk_agent_steps:
             raise DiagramError(f"block '{spec.agent}': record_steps = {rows} is smaller than training "
@@ -301,7 +300,8 @@ class Trainer:
         self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, 1]))   # noise and batch sampling
         self.episode_index = 0
         self.curves: list[dict[str, Any]] = []
-        self._write_policy()
+        self._p_policy[:] = pack(self.policy())
+        self._head = 1 + 2 * self.obs_dim + 2 * self.act_dim      # the weights start after this (pack's layout)
 
     # -- policy ------------------------------------------------------------------------------
     def policy(self) -> Policy:
@@ -318,11 +318,6 @@ class Trainer:
     def _write_policy(self) -> None:
         """The actor's weights into the block's parameter vector (the normalisation and scaling in
         front of them, as :func:`controllers.policy.pack` lays them out, are written once)."""
-        if not hasattr(self, "_head"):
-            full = pack(self.policy())
-            self._head = 1 + 2 * self.obs_dim + 2 * self.act_dim
-            self._p_policy[:] = full
-            return
         import torch
         with torch.no_grad():
             flat = torch.cat([p.detach().reshape(-1) for p in self.td3.actor.parameters()])
@@ -337,10 +332,10 @@ class Trainer:
         spec, td3, sim, cfg = self.spec, self.td3, self.sim, self.cfg
         ep = self.episode_index
         ep_seed = self.episode_seed(ep)
-        drawn = blocksim.load(self.diagram, {**self.overrides, **self.agent_overrides}, scenario=spec.scenario,
-                              seed=ep_seed).scenario
-        if drawn and drawn.get("random"):
-            sim.set_params(dict(drawn["random"]))
+        if self.model.scenario:
+            drawn = draw_scenario(self.model.scenario["file"], ep_seed)
+            if drawn:
+                sim.set_params(drawn)
         sim.reset(ep_seed)
         self._z_count[0] = 0.0
         t0 = time.perf_counter()

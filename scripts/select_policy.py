@@ -15,7 +15,6 @@ import os
 import shutil
 import sys
 
-import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
@@ -23,6 +22,7 @@ sys.path.insert(0, REPO)
 
 def main() -> int:
     import blocksim
+    from controllers.agent import agent_views
     from controllers.policy import Policy, pack
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -43,9 +43,7 @@ def main() -> int:
     model = blocksim.load(args.diagram, {f"{args.agent}.policy": os.path.abspath(files[0])}, scenario=args.scenario,
                           seed=args.seed)
     sim = model.compile()
-    node = sim._by_path[args.agent]
-    lay = node.block.layout()
-    p_pol = sim.p[node.p_slice[0] + lay["policy"].start:node.p_slice[0] + lay["policy"].stop]
+    p_pol = agent_views(sim, args.agent)["policy"]
     udc, ref, hold = (sim._signal_slice(s) for s in ("dc.udc", "seq.udc_ref_v", "seq.hold"))
     n_steps = int(round(sim.stop_time / sim.dt))
     chunk = int(round(1e-3 / sim.dt))

@@ -12,6 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import blocksim
+from controllers.agent import agent_views
 from controllers.policy import Policy, forward
 from controllers.train import Trainer, training_spec
 from blocksim.errors import DiagramError
@@ -88,16 +89,14 @@ def test_recorded_rows_and_noise_match_the_logged_signals(tmp_path):
     pol.save(str(tmp_path / "pol.npz"))
     path = _write(tmp_path, stop=0.2)
     sim = blocksim.load(path, {"agent.mode": "explore"}).compile()
-    node = sim._by_path["agent"]
-    lay = node.block.layout()
-    p0, z0 = node.p_slice[0], node.z_slice[0]
+    views = agent_views(sim, "agent")
     noise = np.random.default_rng(5).normal(0, 0.3, (20, 2))
-    sim.p[p0 + lay["noise"].start:p0 + lay["noise"].stop] = noise.ravel()
+    views["noise"][:] = noise
     r = sim.run(log=None)
-    rows = sim.z[z0 + lay["record"].start:z0 + lay["record"].stop].reshape(20, -1)
-    assert sim.z[z0 + lay["count"].start] == 20          # 20 hits in 0.2 s, then the table is full
+    rows = views["record"]
+    assert views["count"][0] == 20                       # 20 hits in 0.2 s, then the table is full
     hits = np.arange(0, 200, 10)                          # base step 1 ms, agent 10 ms
-    obs, act, rew = r["agent.obs"][hits], r["agent.action"][hits], r["reward.r"][hits]
+    obs, act = r["agent.obs"][hits], r["agent.action"][hits]
     e = r["err.y"][hits]
     np.testing.assert_allclose(obs[:, :2], e, atol=1e-12)
     np.testing.assert_allclose(obs[1:, 2:], np.clip(np.cumsum(0.01 * e, axis=0)[:-1], -5, 5), atol=1e-12)
@@ -112,9 +111,7 @@ def test_recorded_rows_and_noise_match_the_logged_signals(tmp_path):
 def test_external_mode_acts_as_told(tmp_path):
     _policy().save(str(tmp_path / "pol.npz"))
     sim = blocksim.load(_write(tmp_path, stop=0.05), {"agent.mode": "external"}).compile()
-    node = sim._by_path["agent"]
-    lay = node.block.layout()
-    sim.p[node.p_slice[0] + lay["external"].start:node.p_slice[0] + lay["external"].stop] = [0.25, -3.0]
+    agent_views(sim, "agent")["external"][:] = [0.25, -3.0]
     r = sim.run(log=None)
     np.testing.assert_allclose(r["agent.action"][-1], [0.5, -2.0])          # 2 * clip(a, -1, 1)
 

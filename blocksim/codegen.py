@@ -21,10 +21,17 @@ import numba
 from . import __version__
 from .compiler import Layout, Node
 from .nbutil import NOALIAS, raise_unswitch_threshold
-from .inliner import NotInlinable, instantiate, parse_kernel
+from .inliner import NotInlinable, instantiate, parse_kernel, partial_eval
 
 SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "200"))  # lines, above: segments
-SEGMENT_LINES = int(os.environ.get("BLOCKSIM_SEGMENT_LINES", "150"))          # lines per segment
+SEGMENT_LINES = int(os.environ.get("BLOCKSIM_SEGMENT_LINES", "100"))          # lines per segment
+SCALARIZE = os.environ.get("BLOCKSIM_SCALARIZE", "1") != "0"     # scalar replacement in segments
+
+
+def _const_int(node) -> int | None:
+    if isinstance(node, ast.Constant) and type(node.value) is int:
+        return node.value
+    return None
 
 # How kernels enter the schedule: 'source' pastes their bodies (fast to compile and to run),
 # 'numba' calls them with numba's IR inlining, 'never' calls them (slow; for debugging).
@@ -97,8 +104,9 @@ class _Gen:
         self.sources: dict[tuple[str, str, str], object] = {}
         self.imports: dict[tuple[str, str], str] = {}
         self.sites = 0
-        self.segments: list[list[str]] = []
+        self.segments: list[tuple[str, list[str], str]] = []
         self.constants: dict[str, str] = {}
+        self.constant_sizes: dict[str, int] = {}
         self.segmented = self._weight() > SEGMENT_THRESHOLD
 
     def _weight(self) -> int:
@@ -174,6 +182,7 @@ class _Gen:
         if name not in self.constants:
             values = ", ".join(repr(float(v)) for v in node._packed)
             self.constants[name] = f"{name} = _np.array([{values}], dtype=_np.float64)  # {node.path}"
+            self.constant_sizes[name] = len(node._packed)
         return name
 
     def kernel_source(self, node: Node, which: str):
@@ -295,21 +304,164 @@ class _Gen:
         return out
 
     def segment(self, group: list[list[str]]) -> str:
+        """A segment function for ``group``; its source is written by ``finish_segments`` once
+        every segment is known (scalar replacement needs to know what the others read)."""
         name = f"segment{len(self.segments)}"
         lines = [line for item in group for line in item]
-        text = "\n".join(lines)
-        views = {v: e for e, v in self.views.items()}
-        used_v = sorted({int(i) for i in re.findall(r"\bv(\d+)\b", text)})
-        used_h = sorted({int(i) for i in re.findall(r"\bh(\d+)\b", text)})
-        head = []          # the hit flags come from the step loop's counters (no modulo per call)
-        for i in used_v:
-            a, b = map(int, re.match(r"mem\[(\d+):(\d+)\]", views[f"v{i}"]).groups())
-            head.append(f"    v{i} = _view(base, {a}, {b - a})")
+        used_h = sorted({int(i) for i in re.findall(r"\bh(\d+)\b", "\n".join(lines))})
         flags = "".join(f", h{i}" for i in used_h)
-        self.segments.append(["@njit(cache=True, nogil=True, error_model='numpy')",
-                              f"def {name}(t, k, base{flags}):", "    mem = _view(base, 0, N_MEM)", *head,
-                              *["    " + line for line in lines], "    return"])
-        return f"{name}(t, k, base{flags})"
+        self.segments.append((name, lines, flags))
+        return f"{name}(t, k, base, False{flags})"
+
+    def view_range(self, name: str) -> tuple[int, int]:
+        """The [start, end) offsets in ``mem`` of the view called ``name``."""
+        if len(getattr(self, "_ranges", ())) != len(self.views):
+            self._ranges = {v: tuple(map(int, re.match(r"mem\[(\d+):(\d+)\]", e).groups()))
+                            for e, v in self.views.items()}
+        return self._ranges[name]
+
+    def finish_segments(self, live: set[int]) -> list[list[str]]:
+        """The source of every segment. With scalar replacement (``BLOCKSIM_SCALARIZE``, default
+        on) each segment's element accesses at constant offsets of ``mem`` become local
+        variables: loaded once at the start, and stored back once at the end only where
+        something else can read them (another segment, the log, a later call of the same
+        segment, a state); a signal that only this segment reads is stored back only when the
+        call's ``full`` flag is set (the outputs at the end of a chunk, which Python reads).
+        Without it every block output of a stage was stored to ``mem`` and loaded again by the
+        next block."""
+        plans = [self.scalarize(lines) if SCALARIZE else None for _, lines, _ in self.segments]
+        # every address that some segment may read before writing it (a value from outside)
+        exposed = set(live)
+        for plan in plans:
+            if plan is not None:
+                exposed |= plan["ue"] | plan["bound"]
+        sig_end = self.off["x"]
+        ub0, ub1 = self.off["ub"], self.off["work"]
+        out = []
+        for (name, lines, flags), plan in zip(self.segments, plans):
+            head = ["@njit(cache=True, nogil=True, error_model='numpy')",
+                    f"def {name}(t, k, base, full{flags}):", "    mem = _view(base, 0, N_MEM)"]
+            if plan is None:
+                text = "\n".join(lines)
+                names = set(self.views.values())
+                for i in sorted({int(i) for i in re.findall(r"\bv(\d+)\b", text) if f"v{i}" in names}):
+                    a, b = self.view_range(f"v{i}")
+                    head.append(f"    v{i} = _view(base, {a}, {b - a})")
+                out.append([*head, *["    " + line for line in lines], "    return"])
+                continue
+            body = plan["body"]
+            for v in sorted(plan["views"], key=lambda v: int(v[1:])):
+                a, b = self.view_range(v)
+                head.append(f"    {v} = _view(base, {a}, {b - a})")
+            loads = [f"    m{a} = mem[{a}]" for a in sorted(plan["touched"])]
+            always, full = [], []
+            for a in sorted(plan["writes"]):
+                local = a < sig_end or ub0 <= a < ub1
+                if not local or a in exposed or a not in plan["defined"]:
+                    always.append(f"    mem[{a}] = m{a}")
+                elif a < sig_end:
+                    full.append(f"        mem[{a}] = m{a}")
+            tail = always + (["    if full:", *full] if full else [])
+            out.append([*head, *loads, *["    " + line for line in body], *tail, "    return"])
+        return out
+
+    def scalarize(self, lines: list[str]) -> dict | None:
+        """Partially evaluate a segment's source (view lengths folded, short loops unrolled) and
+        replace its accesses at constant offsets of ``mem`` by locals ``m<offset>``. Returns the
+        new body and what it reads and writes, or None where the source does not parse."""
+        sizes = {}
+        names = set(self.views.values())
+        for v in set(re.findall(r"\bv\d+\b", "\n".join(lines))) & names:
+            a, b = self.view_range(v)
+            sizes[v] = b - a
+        for name, n in self.constant_sizes.items():
+            sizes[name] = n
+        try:
+            stmts = partial_eval("\n".join(lines), sizes)
+        except SyntaxError:
+            return None
+        mod = ast.Module(body=stmts, type_ignores=[])
+        base = {v: self.view_range(v)[0] for v in sizes if v.startswith("v")}
+        base["mem"] = 0
+        n_mem = self.n_mem
+        bound: set[int] = set()          # addresses some access reaches through memory
+        parents = {}
+        for node in ast.walk(mod):
+            for child in ast.iter_child_nodes(node):
+                parents[child] = node
+
+        def addr(sub):
+            if isinstance(sub, ast.Subscript) and isinstance(sub.value, ast.Name) and sub.value.id in base:
+                i = _const_int(sub.slice)
+                length = n_mem if sub.value.id == "mem" else sizes[sub.value.id]
+                if i is not None and -length <= i < length:
+                    return base[sub.value.id] + (i if i >= 0 else length + i)
+            return None
+
+        for node in ast.walk(mod):
+            if isinstance(node, ast.Name) and node.id in base:
+                par = parents.get(node)
+                if isinstance(par, ast.Subscript) and par.value is node and addr(par) is not None:
+                    continue
+                if isinstance(par, ast.Attribute) and par.value is node and par.attr == "size":
+                    continue
+                if node.id == "mem":
+                    return None         # mem used as a whole: leave the segment as it is
+                a0 = base[node.id]
+                bound.update(range(a0, a0 + sizes[node.id]))
+
+        class Replace(ast.NodeTransformer):
+            def visit_Subscript(self, node):
+                a = addr(node)
+                if a is not None and a not in bound:
+                    return ast.copy_location(ast.Name(id=f"m{a}", ctx=node.ctx), node)
+                return self.generic_visit(node)
+
+            def visit_Assign(self, node):
+                self.generic_visit(node)
+                if len(node.targets) == 1 and isinstance(node.targets[0], ast.Name) \
+                        and re.fullmatch(r"m\d+", node.targets[0].id):
+                    node.value = ast.Call(func=ast.Name(id="float", ctx=ast.Load()), args=[node.value], keywords=[])
+                return node
+
+        mod = ast.fix_missing_locations(Replace().visit(mod))
+        ue: set[int] = set()
+        writes: set[int] = set()
+
+        def m_loads(node):
+            return [int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name)
+                    and isinstance(x.ctx, ast.Load) and re.fullmatch(r"m\d+", x.id)]
+
+        def m_stores(node):
+            return [int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name)
+                    and isinstance(x.ctx, ast.Store) and re.fullmatch(r"m\d+", x.id)]
+
+        def flow(stmts, defined):
+            for s in stmts:
+                if isinstance(s, ast.If):
+                    ue.update(a for a in m_loads(s.test) if a not in defined)
+                    d1, d2 = flow(s.body, set(defined)), flow(s.orelse, set(defined))
+                    defined = d1 & d2
+                elif isinstance(s, (ast.For, ast.While)):
+                    head = s.iter if isinstance(s, ast.For) else s.test
+                    ue.update(a for a in m_loads(head) if a not in defined)
+                    flow(s.body + s.orelse, set(defined))
+                elif isinstance(s, ast.AugAssign):
+                    ue.update(a for a in m_loads(s) + m_stores(s.target) if a not in defined)
+                    writes.update(m_stores(s))
+                    defined = defined | set(m_stores(s))
+                else:
+                    ue.update(a for a in m_loads(s) if a not in defined)
+                    st = m_stores(s)
+                    writes.update(st)
+                    defined = defined | set(st)
+            return defined
+
+        defined = flow(mod.body, set())
+        touched = {int(x.id[1:]) for x in ast.walk(mod) if isinstance(x, ast.Name) and re.fullmatch(r"m\d+", x.id)}
+        views = {x.id for x in ast.walk(mod) if isinstance(x, ast.Name) and x.id in sizes and x.id.startswith("v")}
+        body = ast.unparse(mod).splitlines() if mod.body else ["pass"]
+        return dict(body=body, ue=ue, bound=bound, writes=writes, defined=defined, touched=touched, views=views)
 
     def solver(self, ind: str) -> list[str]:
         """One step of the fixed-step solver. The stages run in a loop so that the continuous
@@ -400,7 +552,7 @@ class _Gen:
             "    t0 = k * dt",
             "    t = t0",
             *[f"    h{i} = c{i} == 0" for i in range(len(rates))],
-            *["    " + line for line in major],
+            *["    " + re.sub(r"(segment\d+\(t, k, base), False", r"\1, True", line) for line in major],
             "    return row",
         ]
         # noalias (mem and log never overlap) lets LLVM keep the states in registers across the
@@ -433,7 +585,8 @@ class _Gen:
             "",
         ]
         kern = [f"{name} = _kernel({m!r}, {q!r}, {w!r})" for name, (m, q, w) in sorted(self.kernels.items())]
-        segs = [line for seg in self.segments for line in seg + ["", ""]]
+        # read outside the segments: the logged signals
+        segs = [line for seg in self.finish_segments({j for j in cols}) for line in seg + ["", ""]]
         consts = list(self.constants.values())
         return "\n".join(head + kern + consts + ["", ""] + segs + chunk + ["", ""] + batch) + "\n"
 
@@ -483,7 +636,7 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
     return module, source, digest
 
 
-_SEGMENT_DEF = re.compile(r"^def (segment\d+)\(t, k, base((?:, h\d+)*)\):", re.M)
+_SEGMENT_DEF = re.compile(r"^def (segment\d+)\(t, k, base, full((?:, h\d+)*)\):", re.M)
 _WORKER = """
 import importlib.util, sys
 from numba import types
@@ -496,7 +649,7 @@ sys.modules[name] = module            # as in the main process: numba records th
 spec.loader.exec_module(module)
 for item in sys.argv[3:]:
     seg, flags = item.split(":")
-    getattr(module, seg).compile((types.float64, types.int64, types.uint64) + (types.boolean,) * int(flags))
+    getattr(module, seg).compile((types.float64, types.int64, types.uint64) + (types.boolean,) * (1 + int(flags)))
 """
 
 

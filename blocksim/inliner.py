@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
 import inspect
+import os
 import textwrap
 from dataclasses import dataclass, field
 
@@ -119,3 +121,229 @@ def instantiate(ks: KernelSource, prefix: str, argmap: dict[str, str], global_al
     if ks.needs_loop:
         text = f"for {prefix}once in range(1):\n" + textwrap.indent(text, "    ")
     return [indent + line for line in text.splitlines()]
+
+
+# -- partial evaluation of a schedule segment ------------------------------------------------------
+# Inside a segment every view's length is known when the source is generated. Folding the lengths
+# and the integer arithmetic on them, unrolling the loops over them and dropping the branches they
+# decide leaves the kernels' element accesses at constant indices, which the code generator then
+# turns into local variables (scalar replacement: see codegen._Gen.scalarize).
+
+UNROLL_MAX = int(os.environ.get("BLOCKSIM_UNROLL_MAX", "16"))   # iterations; longer loops stay loops
+
+_INT_OPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+            ast.FloorDiv: lambda a, b: a // b if b else None, ast.Mod: lambda a, b: a % b if b else None,
+            ast.LShift: lambda a, b: a << b if 0 <= b < 64 else None,
+            ast.RShift: lambda a, b: a >> b if 0 <= b < 64 else None,
+            ast.BitAnd: lambda a, b: a & b, ast.BitOr: lambda a, b: a | b, ast.BitXor: lambda a, b: a ^ b}
+_CMP_OPS = {ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b, ast.Lt: lambda a, b: a < b,
+            ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b, ast.GtE: lambda a, b: a >= b}
+
+
+def _int(node) -> int | bool | None:
+    if isinstance(node, ast.Constant) and type(node.value) in (int, bool):
+        return node.value
+    return None
+
+
+class _Subst(ast.NodeTransformer):
+    """Known integers in, integer constant expressions folded (floats are left alone)."""
+
+    def __init__(self, env: dict[str, int], sizes: dict[str, int]):
+        self.env, self.sizes = env, sizes
+
+    def visit_Name(self, node):
+        if isinstance(node.ctx, ast.Load) and node.id in self.env:
+            return ast.copy_location(ast.Constant(self.env[node.id]), node)
+        return node
+
+    def visit_Attribute(self, node):
+        if isinstance(node.value, ast.Name) and node.value.id in self.sizes and node.attr == "size" \
+                and isinstance(node.ctx, ast.Load):
+            return ast.copy_location(ast.Constant(self.sizes[node.value.id]), node)
+        return self.generic_visit(node)
+
+    def visit_Call(self, node):
+        if isinstance(node.func, ast.Name) and node.func.id == "len" and node.func.id not in self.env \
+                and len(node.args) == 1 and not node.keywords and isinstance(node.args[0], ast.Name) \
+                and node.args[0].id in self.sizes:
+            return ast.copy_location(ast.Constant(self.sizes[node.args[0].id]), node)
+        return self.generic_visit(node)
+
+    def visit_BinOp(self, node):
+        self.generic_visit(node)
+        a, b = _int(node.left), _int(node.right)
+        op = _INT_OPS.get(type(node.op))
+        if a is not None and b is not None and op is not None:
+            v = op(a, b)
+            if v is not None:
+                return ast.copy_location(ast.Constant(v), node)
+        return node
+
+    def visit_UnaryOp(self, node):
+        self.generic_visit(node)
+        a = _int(node.operand)
+        if a is not None:
+            if isinstance(node.op, ast.USub):
+                return ast.copy_location(ast.Constant(-a), node)
+            if isinstance(node.op, ast.UAdd):
+                return ast.copy_location(ast.Constant(+a), node)
+            if isinstance(node.op, ast.Not):
+                return ast.copy_location(ast.Constant(not a), node)
+        return node
+
+    def visit_Compare(self, node):
+        self.generic_visit(node)
+        vals = [_int(node.left)] + [_int(c) for c in node.comparators]
+        if all(v is not None for v in vals) and all(type(op) in _CMP_OPS for op in node.ops):
+            ok = all(_CMP_OPS[type(op)](a, b) for op, a, b in zip(node.ops, vals, vals[1:]))
+            return ast.copy_location(ast.Constant(ok), node)
+        return node
+
+    def visit_BoolOp(self, node):
+        self.generic_visit(node)
+        vals = [_int(v) for v in node.values]
+        if all(type(v) is bool for v in vals):
+            v = all(vals) if isinstance(node.op, ast.And) else any(vals)
+            return ast.copy_location(ast.Constant(v), node)
+        return node
+
+    def visit_IfExp(self, node):
+        self.generic_visit(node)
+        c = _int(node.test)
+        if c is not None:
+            return node.body if c else node.orelse
+        return node
+
+
+def _stored_names(nodes) -> set[str]:
+    out = set()
+    for n in nodes:
+        for x in ast.walk(n):
+            if isinstance(x, ast.Name) and isinstance(x.ctx, (ast.Store, ast.Del)):
+                out.add(x.id)
+    return out
+
+
+def _breaks(stmts) -> bool:
+    """Whether a ``break`` or ``continue`` in ``stmts`` leaves or continues the enclosing loop."""
+    for s in stmts:
+        if isinstance(s, (ast.Break, ast.Continue)):
+            return True
+        if isinstance(s, ast.If) and (_breaks(s.body) or _breaks(s.orelse)):
+            return True
+        if isinstance(s, (ast.For, ast.While)) and _breaks(s.orelse):
+            return True
+    return False
+
+
+class _Folder:
+    def __init__(self, sizes: dict[str, int]):
+        self.sizes = sizes
+
+    def expr(self, e, env):
+        return _Subst(env, self.sizes).visit(e)
+
+    def target(self, t, env):
+        """A store target: names untouched, the subexpressions of subscripts and attributes folded."""
+        if isinstance(t, ast.Subscript):
+            t.value = self.target(t.value, env) if not isinstance(t.value, ast.Name) else t.value
+            t.slice = self.expr(t.slice, env)
+        elif isinstance(t, (ast.Tuple, ast.List)):
+            t.elts = [self.target(x, env) for x in t.elts]
+        elif isinstance(t, ast.Starred):
+            t.value = self.target(t.value, env)
+        elif isinstance(t, ast.Attribute):
+            t.value = self.expr(t.value, env)
+        return t
+
+    def stmts(self, stmts, env: dict[str, int]) -> list:
+        out: list = []
+        for s in stmts:
+            out += self.stmt(s, env)
+        return out
+
+    def stmt(self, s, env):
+        if isinstance(s, ast.Assign):
+            s.value = self.expr(s.value, env)
+            v = _int(s.value)
+            for t in s.targets:
+                for name in _stored_names([t]):
+                    env.pop(name, None)
+            s.targets = [self.target(t, env) for t in s.targets]
+            if v is not None:
+                for t in s.targets:
+                    if isinstance(t, ast.Name):
+                        env[t.id] = v
+            return [s]
+        if isinstance(s, ast.AugAssign):
+            s.value = self.expr(s.value, env)
+            for name in _stored_names([s.target]):
+                env.pop(name, None)
+            s.target = self.target(s.target, env)
+            return [s]
+        if isinstance(s, ast.Expr):
+            s.value = self.expr(s.value, env)
+            return [s]
+        if isinstance(s, ast.If):
+            s.test = self.expr(s.test, env)
+            c = _int(s.test)
+            if c is not None:
+                return self.stmts(s.body if c else s.orelse, env)
+            e1, e2 = dict(env), dict(env)
+            s.body = self.stmts(s.body, e1) or [ast.Pass()]
+            s.orelse = self.stmts(s.orelse, e2)
+            env.clear()
+            env.update({k: v for k, v in e1.items() if k in e2 and e2[k] == v and type(e2[k]) is type(v)})
+            return [s]
+        if isinstance(s, ast.For):
+            return self.loop(s, env)
+        if isinstance(s, ast.While):
+            for name in _stored_names(s.body + s.orelse):
+                env.pop(name, None)
+            s.test = self.expr(s.test, env)
+            s.body = self.stmts(s.body, dict(env)) or [ast.Pass()]
+            s.orelse = self.stmts(s.orelse, dict(env))
+            for name in _stored_names(s.body + s.orelse):
+                env.pop(name, None)
+            return [s]
+        if isinstance(s, (ast.Pass, ast.Break, ast.Continue)):
+            return [s]
+        for name in _stored_names([s]):      # anything else: left as it is
+            env.pop(name, None)
+        return [s]
+
+    def loop(self, s: ast.For, env):
+        it = self.expr(s.iter, env)
+        args = it.args if isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "range" \
+            and "range" not in env and not it.keywords else None
+        vals = [_int(a) for a in args] if args is not None and 1 <= len(args) <= 3 else None
+        if vals is not None and all(v is not None for v in vals) and isinstance(s.target, ast.Name) \
+                and not s.orelse and (len(vals) < 3 or vals[2] != 0):
+            r = range(*vals)
+            if len(r) <= UNROLL_MAX:
+                out, e = [], dict(env)
+                for v in r:
+                    e[s.target.id] = v
+                    body = self.stmts(copy.deepcopy(s.body), e)
+                    if _breaks(body):
+                        break
+                    out += body
+                else:
+                    env.clear()
+                    env.update(e)
+                    return out
+        s.iter = it
+        names = _stored_names([s.target] + s.body + s.orelse)
+        for name in names:
+            env.pop(name, None)
+        s.body = self.stmts(s.body, dict(env)) or [ast.Pass()]
+        s.orelse = self.stmts(s.orelse, dict(env))
+        return [s]
+
+
+def partial_eval(source: str, sizes: dict[str, int]) -> list[ast.stmt]:
+    """The statements of ``source`` with the lengths ``sizes`` (array name -> length) folded, loops
+    over constant ranges of at most ``UNROLL_MAX`` iterations unrolled and constant branches
+    resolved."""
+    return _Folder(sizes).stmts(ast.parse(source).body, {})

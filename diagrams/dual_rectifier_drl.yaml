@@ -76,7 +76,16 @@ blocks:
   ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   cb:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1, P/e_d], actions [U_dRL, U_qRL, U_qRL1]
-  e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
+  # the voltage error averaged over the agent's period before the agent samples it: sampled
+  # at 1 kHz without it, the switching ripple aliases into a mean offset of 1 to 3 V that the
+  # integral term then holds in place (docs/training.md, "Anti-aliasing"). The error is zeroed
+  # while the pulses are held, so that the average starts from zero at a restart as the agent's
+  # integrals do.
+  e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
+  running: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
+  e_run:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
+  e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
+           params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
   e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
   extra:  {type: routing.Mux, params: {n_inputs: 3}}
@@ -102,7 +111,7 @@ connections:
   - pll.eps -> seq.eps
   - seq.open -> pll.hold
   - seq.udc_ref_v -> e_udc.u1
-  - seq.hold -> agent.hold
+  - seq.hold -> [agent.hold, running.u2]
   - p_load.y -> [load.p_w, i_ff.u1]
   - pll.vd -> [ca.ed, cb.ed, vd_lo.u]
   - pll.theta -> [ca.theta, cb.theta]
@@ -124,7 +133,7 @@ connections:
   # The sequencer scales the DC-link power after the ramp limiter, so that the load is zero when
   # the breaker opens; the train model itself sees full power (its speed change during a
   # sub-second neutral section is negligible).
-  - one.y -> train.power_scale
+  - one.y -> [train.power_scale, running.u1]
   - p_ramp.y -> p_seq.u1
   - seq.power_scale -> p_seq.u2
   - p_seq.y -> p_load.u1
@@ -140,7 +149,10 @@ connections:
   - ca.id -> extra.u1
   - cb.id -> extra.u2
   - iq.y -> e_iq.u
-  - e_udc.y -> [err.u1, reward.e_udc]
+  - e_udc.y -> e_run.u1
+  - running.y -> e_run.u2
+  - e_run.y -> e_avg.u
+  - e_avg.y -> [err.u1, reward.e_udc]
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
   - vd_lo.y -> i_ff.u2
@@ -185,16 +197,21 @@ training:
   obs_mean: [0, 0, 0, 0, 0, 0, 0, 0, 0]
   obs_std: [50, 50, 50, 2, 2, 2, 300, 300, 300]
   action_names: [u_drl_v, u_qrl_v, u_qrl1_v]
-  action_scale: [150, 1000, 1000]
+  action_scale: [1000, 1000, 1000]
   action_offset: [0, 0, 0]
   # warm start (blocksim train --from-scratch ignores it): the actor starts as tanh(K o), K the
-  # PI loops' gains in the agent's terms (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc
-  # + P/e_d - (id + id1)/2), with P/e_d observed, U_qRL = -Kc e_iq - Ki int e_iq - w L id, with Kc = 1.8 V/A, kp_v = 0.54 A/V,
-  # ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm (P/e_d: the load feed-forward current per bridge)
+  # PI loops' gains in the agent's terms (docs/training.md):
+  #   U_dRL = Kc (kp_v e_udc + ki_v int e_udc + P/e_d - (id + id1)/2) + R (id + id1)/2
+  #   U_qRL = -Kc e_iq - Ki int e_iq - w L id   (and U_qRL1 with e_iq1, id1)
+  # kp_v = 0.54 A/V, ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm: the PI's values; P/e_d
+  # is the load feed-forward current per bridge; R = 0.15 ohm adds the windings' resistive drop,
+  # which the PI's d-axis integrator removes and the agent's proportional d-axis term would not;
+  # Kc = 4 V/A, retuned for the 1 kHz rate (the PI's 1.8 V/A is tuned for 10 kHz; a scan of Kc in
+  # docs/training.md)
   init_linear:
-    - [0.972, 0, 0, 15.3, 0, 0, -0.9, -0.9, 1.8]
-    - [0, -1.8, 0, 0, -50, 0, -1.696, 0, 0]
-    - [0, 0, -1.8, 0, 0, -50, 0, -1.696, 0]
+    - [2.16, 0, 0, 34, 0, 0, -1.925, -1.925, 4]
+    - [0, -4, 0, 0, -50, 0, -1.696, 0, 0]
+    - [0, 0, -4, 0, 0, -50, 0, -1.696, 0]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block

@@ -69,7 +69,16 @@ blocks:
   load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
   ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   # the agent: observation [e_udc, e_iq, their integrals, i_d, P/e_d], actions [U_dRL, U_qRL]
-  e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
+  # the voltage error averaged over the agent's period before the agent samples it: sampled
+  # at 1 kHz without it, the switching ripple aliases into a mean offset of 1 to 3 V that the
+  # integral term then holds in place (docs/training.md, "Anti-aliasing"). The error is zeroed
+  # while the pulses are held, so that the average starts from zero at a restart as the agent's
+  # integrals do.
+  e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
+  running: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
+  e_run:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
+  e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
+           params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
   e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
   err:    {type: routing.Mux, params: {n_inputs: 2}}
   extra:  {type: routing.Mux, params: {n_inputs: 2}}
@@ -91,7 +100,7 @@ connections:
   - pll.eps -> seq.eps
   - seq.open -> pll.hold
   - seq.udc_ref_v -> e_udc.u1
-  - seq.hold -> agent.hold
+  - seq.hold -> [agent.hold, running.u2]
   - p_load.y -> [load.p_w, i_ff.u1]
   - pll.vd -> [ca.ed, vd_lo.u]
   - pll.theta -> ca.theta
@@ -102,7 +111,7 @@ connections:
   - load.i -> dc.i_load
   - speed.y -> train.speed_ref_kmh
   - grade.y -> train.gradient_permille
-  - one.y -> train.power_scale
+  - one.y -> [train.power_scale, running.u1]
   - p_ramp.y -> p_seq.u1
   - seq.power_scale -> p_seq.u2
   - p_seq.y -> p_load.u1
@@ -115,7 +124,10 @@ connections:
   - train_w.y -> p_sum.u2
   - p_sum.y -> p_ramp.u
   - ca.iq -> e_iq.u
-  - e_udc.y -> [err.u1, reward.e_udc]
+  - e_udc.y -> e_run.u1
+  - running.y -> e_run.u2
+  - e_run.y -> e_avg.u
+  - e_avg.y -> [err.u1, reward.e_udc]
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
   - ca.id -> extra.u1
@@ -160,13 +172,14 @@ training:
   obs_mean: [0, 0, 0, 0, 0, 0]
   obs_std: [50, 50, 2, 2, 300, 300]
   action_names: [u_drl_v, u_qrl_v]
-  action_scale: [150, 1000]
+  action_scale: [1000, 1000]
   action_offset: [0, 0]
   # warm start (blocksim train --from-scratch ignores it): the PI loops' gains in the agent's terms
-  # (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc + 2 P/e_d - id), U_qRL = -Kc e_iq - Ki int e_iq - w L id
+  # (docs/training.md): U_dRL = Kc (kp_v e_udc + ki_v int e_udc + 2 P/e_d - id) + R id, U_qRL = -Kc e_iq - Ki int e_iq - w L id
+  # with the dual diagram's values (Kc = 4 V/A retuned for 1 kHz, R = 0.15 ohm)
   init_linear:
-    - [0.972, 0, 15.3, 0, -1.8, 3.6]
-    - [0, -1.8, 0, -50, -1.696, 0]
+    - [2.16, 0, 34, 0, -3.85, 8]
+    - [0, -4, 0, -50, -1.696, 0]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block

@@ -85,6 +85,21 @@ def main() -> int:
         parts.append(f"### {scen}: {what}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
                      f"![u_dc and primary current, PI and DRL](figures/compare-{scen}.png)\n")
         print(scen, flush=True)
+    parts.append("## The rate: the PI structure at the agent's 1 kHz\n")
+    parts.append("The PI baseline with its voltage and current loops sampled every 1 ms instead of every "
+                 "0.1 ms, gains unchanged (the PLL, the sequencer and the modulation stay at 10 kHz, as "
+                 "they do for the agent):\n")
+    rate_rows = []
+    for scen, _ in SCENARIOS:
+        cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "--scenario", scen, "--seed", "0",
+               "--out", "runs/compare-pi-1khz", "-o", f"runs/compare-pi-1khz/{scen}.png", "--markdown",
+               "--set", "vloop.ts_s=1e-3", "--set", "ca.ts_s=1e-3", "--set", "cb.ts_s=1e-3"]
+        lines = [line for line in sh(exe + cmd[1:]).splitlines() if line.startswith("|")]
+        if not rate_rows:
+            rate_rows += ["| scenario " + lines[0], "|---" + lines[1]]
+        rate_rows.append(f"| {scen} " + lines[2].replace("dual_rectifier_pi", "PI at 1 kHz"))
+    parts.append(f"```\n{' '.join(cmd[:4])} SCENARIO {' '.join(cmd[5:])}\n```\n\n" + "\n".join(rate_rows) + "\n")
+
     scen = "stable_flat"
     png = f"docs/figures/compare-single-{scen}.png"
     cmd = ["blocksim", "compare", "diagrams/single_rectifier_pi.yaml", "diagrams/single_rectifier_drl.yaml",

@@ -23,3 +23,17 @@ def test_shipped_policy_holds_the_link(name):
     assert np.max(np.abs(act[after, 0])) > 1.0          # U_dRL in volts: the policy is acting
     held = t < 0.02                                     # pre-charge: pulses blocked, actions held at 0
     assert np.all(act[held] == 0.0)
+
+
+@pytest.mark.parametrize("name", ["dual_rectifier_drl", "single_rectifier_drl"])
+def test_integral_action_zeroes_the_true_mean_error(name):
+    """A policy with an integral of e_udc among its inputs holds the time-mean of u_dc − U* at zero
+    in steady state (the integral cannot rest otherwise). Measured over 1 s of flat running = 100
+    whole periods of the 100 Hz ripple, from every base step. The agent samples at 1 kHz; without
+    the 1 ms average in front of it (docs/training.md, "Anti-aliasing") the switching ripple's
+    alias held the true mean 1.2 V off while the mean of the samples was zero."""
+    sim = blocksim.load(os.path.join(ROOT, "diagrams", f"{name}.yaml")).compile()
+    r = sim.run(stop_time=2.0, log=None)
+    t, udc = r.time, r["dc.udc"].ravel()
+    window = (t >= 1.0 - 1e-9) & (t < 2.0 - 1e-9)
+    assert abs(np.mean(udc[window]) - 3600.0) < 0.5

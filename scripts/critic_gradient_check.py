@@ -1,0 +1,100 @@
+#!/usr/bin/env python
+"""Does a trained critic's action gradient point the right way? Compares dQ1/da of a training
+run's critic at (o, pi(o)) with the true one, by central finite differences on the simulator.
+
+The true dQ^pi/da_j at a state: restore the simulator's snapshot, act pi(o) + delta e_j for one
+agent step, then follow pi deterministically for ``--horizon`` steps, summing gamma^t r; the same
+with -delta; the difference over 2 delta (normalised actions, the critic's units). States are
+taken from a deterministic run of pi on the scenario at ``--states`` random agent steps with the
+pulses enabled. Prints, per action, the fraction of states where the signs agree and the
+correlation of the two gradients.
+
+Run: ``.venv/bin/python scripts/critic_gradient_check.py RUN_DIR [--diagram
+diagrams/dual_rectifier_drl.yaml] [--scenario all_situation] [--states 40] [--delta 0.02]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+
+def main() -> int:
+    import torch
+    from controllers.env import DiagramEnv
+    from controllers.train import Trainer
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    ap.add_argument("--scenario", default="all_situation")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--states", type=int, default=40)
+    ap.add_argument("--delta", type=float, default=0.02)
+    ap.add_argument("--horizon", type=int, default=1000)
+    args = ap.parse_args()
+
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed)
+    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    td3, gamma = trainer.td3, trainer.cfg.gamma
+
+    def pi(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return td3.actor(torch.as_tensor(obs, dtype=torch.float32)[None]).numpy()[0].astype(np.float64)
+
+    env = DiagramEnv(args.diagram, scenario=args.scenario)
+    hold = env.sim._signal_slice("seq.hold")
+    rng = np.random.default_rng(args.seed)
+    picks = set(rng.choice(np.arange(100, env.max_steps - args.horizon - 1), size=args.states, replace=False).tolist())
+
+    obs, _ = env.reset(seed=args.seed)
+    true_g, critic_g = [], []
+    for k in range(env.max_steps - args.horizon - 1):
+        a = pi(obs)
+        if k in picks and env.sim.sig[hold][0] < 0.5:
+            snap = env.sim.snapshot()
+            steps0 = env._steps
+            g = np.zeros(len(a))
+            for j in range(len(a)):
+                q = []
+                for sign in (1.0, -1.0):
+                    env.sim.restore(snap)
+                    env._steps = steps0
+                    act = a.copy()
+                    act[j] += sign * args.delta
+                    o, r, term, _, _ = env.step(np.clip(act, -1, 1))
+                    ret, disc = r, 1.0
+                    for _ in range(args.horizon):
+                        disc *= gamma
+                        o, r, term, _, _ = env.step(pi(o))
+                        ret += disc * r
+                    q.append(ret)
+                g[j] = (q[0] - q[1]) / (2 * args.delta)
+            env.sim.restore(snap)
+            env._steps = steps0
+            o_t = torch.as_tensor(obs, dtype=torch.float32)[None]
+            a_t = torch.as_tensor(a, dtype=torch.float32)[None].requires_grad_(True)
+            td3.critic.q1(o_t, a_t).sum().backward()
+            true_g.append(g)
+            critic_g.append(a_t.grad.numpy()[0].astype(np.float64))
+            print(f"t = {env.sim.t:6.3f} s  true {np.array2string(g, precision=3)}  "
+                  f"critic {np.array2string(critic_g[-1], precision=3)}", flush=True)
+        obs, _, _, _, _ = env.step(a)
+
+    true_g, critic_g = np.array(true_g), np.array(critic_g)
+    names = trainer.spec.action_names or [f"a{j}" for j in range(true_g.shape[1])]
+    for j, name in enumerate(names):
+        agree = np.mean(np.sign(true_g[:, j]) == np.sign(critic_g[:, j]))
+        corr = np.corrcoef(true_g[:, j], critic_g[:, j])[0, 1]
+        print(f"{name}: signs agree in {agree:.0%} of {len(true_g)} states, correlation {corr:+.2f}, "
+              f"|true| median {np.median(np.abs(true_g[:, j])):.3g}, |critic| median {np.median(np.abs(critic_g[:, j])):.3g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

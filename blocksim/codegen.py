@@ -33,6 +33,49 @@ def _const_int(node) -> int | None:
         return node.value
     return None
 
+
+_M = re.compile(r"m\d+")
+
+
+def _m_names(node) -> set[int]:
+    return {int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name) and _M.fullmatch(x.id)}
+
+
+def _place(stmts: list, kinds: dict[int, str | None]) -> list:
+    """Insert the loads and stores of a scalar-replaced segment: ``m<a> = mem[a]`` just before the
+    first statement that uses element a, and the store back (``kinds[a]``: 'always', 'full' or
+    None) just after the last; where every use lies in one branch of an ``if`` on a run-time
+    value (a rate's hit flag), inside that branch, so that a controller's parameters are not
+    loaded on the steps it does not run."""
+    uses = [_m_names(st) for st in stmts]
+    first: dict[int, int] = {}
+    last: dict[int, int] = {}
+    inner: dict[tuple[int, str], dict[int, str | None]] = {}
+    for a, kind in kinds.items():
+        idx = [i for i, u in enumerate(uses) if a in u]
+        if not idx:
+            continue
+        st = stmts[idx[0]]
+        if len(idx) == 1 and isinstance(st, ast.If) and a not in _m_names(st.test):
+            in_body = any(a in _m_names(x) for x in st.body)
+            in_else = any(a in _m_names(x) for x in st.orelse)
+            if in_body != in_else:
+                inner.setdefault((idx[0], "body" if in_body else "orelse"), {})[a] = kind
+                continue
+        first[a], last[a] = idx[0], idx[-1]
+    for (i, branch), sub in inner.items():
+        setattr(stmts[i], branch, _place(getattr(stmts[i], branch), sub))
+    out: list = []
+    for i, st in enumerate(stmts):
+        out += [ast.parse(f"m{a} = mem[{a}]").body[0] for a in sorted(a for a, j in first.items() if j == i)]
+        out.append(st)
+    # the stores at the end of this statement list (nothing after the last use touches them)
+    out += [ast.parse(f"mem[{a}] = m{a}").body[0] for a in sorted(last) if kinds[a] == "always"]
+    full = [a for a in sorted(last) if kinds[a] == "full"]
+    if full:
+        out.append(ast.parse("if full:\n" + "".join(f"    mem[{a}] = m{a}\n" for a in full)).body[0])
+    return out
+
 # How kernels enter the schedule: 'source' pastes their bodies (fast to compile and to run),
 # 'numba' calls them with numba's IR inlining, 'never' calls them (slow; for debugging).
 INLINE_MODES = ("source", "numba", "never")
@@ -311,7 +354,7 @@ class _Gen:
         used_h = sorted({int(i) for i in re.findall(r"\bh(\d+)\b", "\n".join(lines))})
         flags = "".join(f", h{i}" for i in used_h)
         self.segments.append((name, lines, flags))
-        return f"{name}(t, k, base, False{flags})"
+        return f"{name}(t, k, base, part{flags})"
 
     def view_range(self, name: str) -> tuple[int, int]:
         """The [start, end) offsets in ``mem`` of the view called ``name``."""
@@ -323,8 +366,8 @@ class _Gen:
     def finish_segments(self, live: set[int]) -> list[list[str]]:
         """The source of every segment. With scalar replacement (``BLOCKSIM_SCALARIZE``, default
         on) each segment's element accesses at constant offsets of ``mem`` become local
-        variables: loaded once at the start, and stored back once at the end only where
-        something else can read them (another segment, the log, a later call of the same
+        variables (``_place``: loaded before the first use, stored back after the last) and are
+        stored back only where something else can read them (another segment, the log, a later call of the same
         segment, a state); a signal that only this segment reads is stored back only when the
         call's ``full`` flag is set (the outputs at the end of a chunk, which Python reads).
         Without it every block output of a stage was stored to ``mem`` and loaded again by the
@@ -349,20 +392,21 @@ class _Gen:
                     head.append(f"    v{i} = _view(base, {a}, {b - a})")
                 out.append([*head, *["    " + line for line in lines], "    return"])
                 continue
-            body = plan["body"]
             for v in sorted(plan["views"], key=lambda v: int(v[1:])):
                 a, b = self.view_range(v)
                 head.append(f"    {v} = _view(base, {a}, {b - a})")
-            loads = [f"    m{a} = mem[{a}]" for a in sorted(plan["touched"])]
-            always, full = [], []
-            for a in sorted(plan["writes"]):
+            kinds = {}
+            for a in plan["touched"]:
                 local = a < sig_end or ub0 <= a < ub1
-                if not local or a in exposed or a not in plan["defined"]:
-                    always.append(f"    mem[{a}] = m{a}")
-                elif a < sig_end:
-                    full.append(f"        mem[{a}] = m{a}")
-            tail = always + (["    if full:", *full] if full else [])
-            out.append([*head, *loads, *["    " + line for line in body], *tail, "    return"])
+                if a not in plan["writes"]:
+                    kinds[a] = None
+                elif not local or a in exposed or a not in plan["defined"]:
+                    kinds[a] = "always"
+                else:
+                    kinds[a] = "full" if a < sig_end else None
+            stmts = _place(plan["tree"].body, kinds)
+            body = ast.unparse(ast.fix_missing_locations(ast.Module(body=stmts, type_ignores=[]))).splitlines()
+            out.append([*head, *["    " + line for line in body or ["pass"]], "    return"])
         return out
 
     def scalarize(self, lines: list[str]) -> dict | None:
@@ -460,8 +504,7 @@ class _Gen:
         defined = flow(mod.body, set())
         touched = {int(x.id[1:]) for x in ast.walk(mod) if isinstance(x, ast.Name) and re.fullmatch(r"m\d+", x.id)}
         views = {x.id for x in ast.walk(mod) if isinstance(x, ast.Name) and x.id in sizes and x.id.startswith("v")}
-        body = ast.unparse(mod).splitlines() if mod.body else ["pass"]
-        return dict(body=body, ue=ue, bound=bound, writes=writes, defined=defined, touched=touched, views=views)
+        return dict(tree=mod, ue=ue, bound=bound, writes=writes, defined=defined, touched=touched, views=views)
 
     def solver(self, ind: str) -> list[str]:
         """One step of the fixed-step solver. The stages run in a loop so that the continuous
@@ -537,7 +580,12 @@ class _Gen:
                     *major, *log, *updates, *solver, *counters]
             return [f"{ind}for i in range(n):", *[ind + "    " + line for line in step]]
 
+        # The segments' ``full`` flag: False in the loop, True for the outputs at the end, typed as
+        # run-time booleans (as the compile workers type them): a literal False or True would make
+        # numba compile every segment once for each value, in this process.
+        flags = ["    part = n < 0", "    whole = not part"] if self.segmented else []
         body = [
+            *flags,
             "    row = 0",
             "    lc = k0 % dec",
             "    h = 0.5 * dt",
@@ -552,7 +600,7 @@ class _Gen:
             "    t0 = k * dt",
             "    t = t0",
             *[f"    h{i} = c{i} == 0" for i in range(len(rates))],
-            *["    " + re.sub(r"(segment\d+\(t, k, base), False", r"\1, True", line) for line in major],
+            *["    " + re.sub(r"(segment\d+\(t, k, base), part", r"\1, whole", line) for line in major],
             "    return row",
         ]
         # noalias (mem and log never overlap) lets LLVM keep the states in registers across the

@@ -37,7 +37,10 @@ def main() -> int:
     ap.add_argument("--states", type=int, default=40)
     ap.add_argument("--delta", type=float, default=0.02)
     ap.add_argument("--horizon", type=int, default=1000)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
     args = ap.parse_args()
+    overrides = {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
 
     trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed)
     trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
@@ -47,7 +50,7 @@ def main() -> int:
         with torch.no_grad():
             return td3.actor(torch.as_tensor(obs, dtype=torch.float32)[None]).numpy()[0].astype(np.float64)
 
-    env = DiagramEnv(args.diagram, scenario=args.scenario)
+    env = DiagramEnv(args.diagram, scenario=args.scenario, overrides=overrides)
     hold = env.sim._signal_slice("seq.hold")
     rng = np.random.default_rng(args.seed)
     picks = set(rng.choice(np.arange(100, env.max_steps - args.horizon - 1), size=args.states, replace=False).tolist())
@@ -91,7 +94,8 @@ def main() -> int:
     for j, name in enumerate(names):
         agree = np.mean(np.sign(true_g[:, j]) == np.sign(critic_g[:, j]))
         corr = np.corrcoef(true_g[:, j], critic_g[:, j])[0, 1]
-        print(f"{name}: signs agree in {agree:.0%} of {len(true_g)} states, correlation {corr:+.2f}, "
+        zeros = np.mean(true_g[:, j] == 0.0)
+        print(f"{name}: finite difference exactly 0 in {zeros:.0%} of states; signs agree in {agree:.0%} of {len(true_g)} states, correlation {corr:+.2f}, "
               f"|true| median {np.median(np.abs(true_g[:, j])):.3g}, |critic| median {np.median(np.abs(critic_g[:, j])):.3g}")
     return 0
 

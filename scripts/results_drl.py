@@ -98,7 +98,8 @@ def main() -> int:
         if not rate_rows:
             rate_rows += ["| scenario " + lines[0], "|---" + lines[1]]
         rate_rows.append(f"| {scen} " + lines[2].replace("dual_rectifier_pi", "PI at 1 kHz"))
-    parts.append(f"```\n{' '.join(cmd[:4])} SCENARIO {' '.join(cmd[5:])}\n```\n\n" + "\n".join(rate_rows) + "\n")
+    shown = " ".join(cmd).replace(scen, "SCENARIO")
+    parts.append(f"```\n{shown}\n```\n\n" + "\n".join(rate_rows) + "\n")
 
     scen = "stable_flat"
     png = f"docs/figures/compare-single-{scen}.png"

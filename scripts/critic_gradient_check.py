@@ -6,8 +6,8 @@ The true dQ^pi/da_j at a state: restore the simulator's snapshot, act pi(o) + de
 agent step, then follow pi deterministically for ``--horizon`` steps, summing gamma^t r; the same
 with -delta; the difference over 2 delta (normalised actions, the critic's units). States are
 taken from a deterministic run of pi on the scenario at ``--states`` random agent steps with the
-pulses enabled. Prints, per action, the fraction of states where the signs agree and the
-correlation of the two gradients.
+pulses enabled. Prints, per action, the fraction of states where the finite difference is exactly
+zero, the fraction of the others where the signs agree, and the correlation of the two gradients.
 
 Run: ``.venv/bin/python scripts/critic_gradient_check.py RUN_DIR [--diagram
 diagrams/dual_rectifier_drl.yaml] [--scenario all_situation] [--states 40] [--delta 0.02]``.
@@ -92,10 +92,11 @@ def main() -> int:
     true_g, critic_g = np.array(true_g), np.array(critic_g)
     names = trainer.spec.action_names or [f"a{j}" for j in range(true_g.shape[1])]
     for j, name in enumerate(names):
-        agree = np.mean(np.sign(true_g[:, j]) == np.sign(critic_g[:, j]))
+        moved = true_g[:, j] != 0.0          # where the finite difference saw any effect at all
+        agree = np.mean(np.sign(true_g[moved, j]) == np.sign(critic_g[moved, j])) if moved.any() else float("nan")
         corr = np.corrcoef(true_g[:, j], critic_g[:, j])[0, 1]
         zeros = np.mean(true_g[:, j] == 0.0)
-        print(f"{name}: finite difference exactly 0 in {zeros:.0%} of states; signs agree in {agree:.0%} of {len(true_g)} states, correlation {corr:+.2f}, "
+        print(f"{name}: finite difference exactly 0 in {zeros:.0%} of {len(true_g)} states; signs agree in {agree:.0%} of the others, correlation {corr:+.2f}, "
               f"|true| median {np.median(np.abs(true_g[:, j])):.3g}, |critic| median {np.median(np.abs(critic_g[:, j])):.3g}")
     return 0
 

@@ -91,6 +91,7 @@ from torch import nn
 # ---------------------------------------------------------------------------------------------
 
 _TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
+CRITIC_FORMS = ("plain", "advantage")
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,15 @@ class TD3Config:
     networks. The actor ends in tanh (actions in [-1, 1]); each critic takes concat(s, a) and
     ends in one linear output. Weights Glorot-uniform, biases zero (issue; MathWorks' default
     initialisation of fully connected layers)."""
+
+    critic_form: str = "plain"
+    """"plain": each critic is an MLP of concat(s, a) (the study's and the authors' critics).
+    "advantage": each critic is an MLP of s alone whose 1 + 2m outputs are V(s), g(s) and h(s),
+    and Q(s, a) = V(s) + g(s)·(a - mu(s)) - 1/2 sum_j softplus(h_j(s)) (a_j - mu_j(s))^2 with mu
+    the actor (for the target critics the target actor), held constant (detached): the action
+    enters only through its deviation from the policy, which the state cannot explain, and the
+    actor's gradient is g(s)·dpi/dtheta (a local, NAF-like advantage; the compatible form of the
+    deterministic policy gradient, Silver et al. 2014). docs/training.md says what it gave."""
 
     # -- optimisation ------------------------------------------------------------------------
     actor_lr: float = 1e-3
@@ -213,6 +223,8 @@ class TD3Config:
         if bad:
             raise ValueError("invalid TD3Config value(s): "
                              + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad))
+        if self.critic_form not in CRITIC_FORMS:
+            raise ValueError(f"critic_form must be one of {CRITIC_FORMS}, got {self.critic_form!r}")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")
@@ -293,13 +305,16 @@ class TwinCritic(nn.Module):
 
     Layer ``l`` holds ``weight_l`` of shape (2, fan_in, fan_out) and ``bias_l`` (2, 1, fan_out);
     slice ``[k]`` belongs to critic ``k`` only. Each slice is Glorot-uniform initialised with its
-    own fans; biases zero.
+    own fans; biases zero. ``form`` is :attr:`TD3Config.critic_form`: "plain" networks take
+    concat(s, a) and end in Q; "advantage" networks take s and end in [V, g, h] (1 + m + m
+    outputs), and the forward needs ``mu``, the policy's actions at ``obs``.
     """
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
-                 gen: torch.Generator) -> None:
+                 gen: torch.Generator, form: str = "plain") -> None:
         super().__init__()
-        sizes = (obs_dim + act_dim, *hidden, 1)
+        self.form, self.act_dim = form, int(act_dim)
+        sizes = (obs_dim + act_dim, *hidden, 1) if form == "plain" else (obs_dim, *hidden, 1 + 2 * act_dim)
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for n_in, n_out in zip(sizes[:-1], sizes[1:]):
@@ -309,25 +324,35 @@ class TwinCritic(nn.Module):
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(torch.zeros(2, 1, n_out)))
 
-    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        """(B, obs_dim), (B, act_dim) -> (2, B): both critics' values."""
-        x = torch.cat((obs, act), dim=-1).expand(2, -1, -1)
+    def _q(self, out: torch.Tensor, act: torch.Tensor, mu: torch.Tensor | None) -> torch.Tensor:
+        if self.form == "plain":
+            return out.squeeze(-1)
+        if mu is None:
+            raise ValueError("an advantage-form critic needs mu, the policy's actions")
+        m = self.act_dim
+        dev = act - mu
+        curvature = torch.nn.functional.softplus(out[..., 1 + m:])
+        return out[..., 0] + (out[..., 1:1 + m] * dev).sum(-1) - 0.5 * (curvature * dev.square()).sum(-1)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor, mu: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, obs_dim), (B, act_dim)[, (B, act_dim)] -> (2, B): both critics' values."""
+        x = (torch.cat((obs, act), dim=-1) if self.form == "plain" else obs).expand(2, -1, -1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = torch.baddbmm(b, x, w)
             if i < last:
                 x = torch.relu(x)
-        return x.squeeze(-1)
+        return self._q(x, act, mu)
 
-    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    def q1(self, obs: torch.Tensor, act: torch.Tensor, mu: torch.Tensor | None = None) -> torch.Tensor:
         """(B,) values of the first critic only (the actor's objective)."""
-        x = torch.cat((obs, act), dim=-1)
+        x = torch.cat((obs, act), dim=-1) if self.form == "plain" else obs
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = torch.addmm(b[0], x, w[0])
             if i < last:
                 x = torch.relu(x)
-        return x.squeeze(-1)
+        return self._q(x, act, mu)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -391,11 +416,12 @@ class TD3:
         self.np_rng = np.random.default_rng(cfg.seed)
 
         self.actor = make_actor(self.obs_dim, self.act_dim, cfg.hidden, self.gen).to(self.device)
-        self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, self.gen).to(self.device)
+        self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, self.gen,
+                                 cfg.critic_form).to(self.device)
         self.actor_target = make_actor(self.obs_dim, self.act_dim, cfg.hidden,
                                        torch.Generator()).to(self.device)
         self.critic_target = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden,
-                                        torch.Generator()).to(self.device)
+                                        torch.Generator(), cfg.critic_form).to(self.device)
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.critic_target.load_state_dict(self.critic.state_dict())
         for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
@@ -486,12 +512,14 @@ class TD3:
         with torch.no_grad():
             noise = torch.randn(act.shape, generator=self.gen).to(dev)
             noise = (noise * self.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
-            next_act = (self.actor_target(next_obs) + noise).clamp_(-1.0, 1.0)
-            q_next = self.critic_target(next_obs, next_act).amin(dim=0)
+            mu_next = self.actor_target(next_obs)
+            next_act = (mu_next + noise).clamp_(-1.0, 1.0)
+            q_next = self.critic_target(next_obs, next_act, mu_next).amin(dim=0)
             y = rew + cfg.gamma * not_done * q_next
+            mu = self.actor(obs) if cfg.critic_form == "advantage" else None
 
         # critic update: both critics in one fused forward, per-critic loss 1/(2M) sum w delta^2
-        q = self.critic(obs, act)                                    # (2, M)
+        q = self.critic(obs, act, mu)                                # (2, M)
         delta = q - y
         sq = delta.square()
         if is_weights is not None:
@@ -509,7 +537,7 @@ class TD3:
         actor_updated = self.critic_updates % cfg.policy_delay == 0 and self.critic_updates > cfg.actor_starts
         if actor_updated:
             pi = self.actor(obs)
-            q_pi = self.critic.q1(obs, pi)
+            q_pi = self.critic.q1(obs, pi, pi.detach())
             if cfg.bc_alpha is None:
                 actor_loss = -q_pi.mean()
             else:

@@ -27,7 +27,7 @@ sys.path.insert(0, REPO)
 def main() -> int:
     import torch
     from controllers.env import DiagramEnv
-    from controllers.train import Trainer
+    from controllers.train import Trainer, parse_config_overrides
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("run_dir")
@@ -37,12 +37,15 @@ def main() -> int:
     ap.add_argument("--states", type=int, default=40)
     ap.add_argument("--delta", type=float, default=0.02)
     ap.add_argument("--horizon", type=int, default=1000)
+    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
+                    help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
     args = ap.parse_args()
     overrides = {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
 
-    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed)
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
+                      td3_overrides=parse_config_overrides(args.td3))
     trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
     td3, gamma = trainer.td3, trainer.cfg.gamma
 
@@ -82,7 +85,7 @@ def main() -> int:
             env._steps = steps0
             o_t = torch.as_tensor(obs, dtype=torch.float32)[None]
             a_t = torch.as_tensor(a, dtype=torch.float32)[None].requires_grad_(True)
-            td3.critic.q1(o_t, a_t).sum().backward()
+            td3.critic.q1(o_t, a_t, a_t.detach()).sum().backward()   # mu = pi(o): used by an advantage-form critic
             true_g.append(g)
             critic_g.append(a_t.grad.numpy()[0].astype(np.float64))
             print(f"t = {env.sim.t:6.3f} s  true {np.array2string(g, precision=3)}  "

@@ -390,3 +390,35 @@ def test_bc_regulariser_pulls_the_actor_to_the_replayed_actions():
     for _ in range(300):
         agent.update(batch)
     assert mse() < 0.1 * before
+
+
+def test_advantage_critic_is_local_quadratic_and_the_actor_follows_its_slope():
+    """critic_form="advantage": Q = V + g.(a - mu) - 1/2 sum softplus(h) (a - mu)^2 from the
+    network's raw outputs, by hand; the actor's gradient is g(s) . dpi/dtheta (mu detached)."""
+    cfg = TD3Config.study().with_overrides({"seed": 3, "critic_form": "advantage", "hidden": (8, 4)})
+    agent = TD3(5, 2, cfg)
+    gen = torch.Generator().manual_seed(1)
+    obs, act, mu = (torch.randn(7, n, generator=gen) for n in (5, 2, 2))
+    critic = agent.critic
+    x = obs
+    for i, (w, b) in enumerate(zip(critic.weights, critic.biases)):
+        x = x @ w[0] + b[0]
+        if i < len(critic.weights) - 1:
+            x = torch.relu(x)
+    v, g, h = x[:, 0], x[:, 1:3], torch.log1p(torch.exp(x[:, 3:5]))
+    expected = v + (g * (act - mu)).sum(1) - 0.5 * (h * (act - mu) ** 2).sum(1)
+    torch.testing.assert_close(critic.q1(obs, act, mu), expected)
+    torch.testing.assert_close(critic(obs, act, mu)[0], expected)
+    with pytest.raises(ValueError, match="mu"):
+        critic.q1(obs, act)
+
+    pi = agent.actor(obs)
+    (-critic.q1(obs, pi, pi.detach()).mean()).backward(inputs=list(agent.actor.parameters()))
+    got = [p.grad.clone() for p in agent.actor.parameters()]
+    agent.actor.zero_grad(set_to_none=True)
+    pi = agent.actor(obs)
+    (-(g.detach() * pi).sum(1).mean()).backward()
+    for a, b in zip(got, (p.grad for p in agent.actor.parameters())):
+        torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="critic_form"):
+        TD3Config.study().with_overrides({"critic_form": "dueling"})

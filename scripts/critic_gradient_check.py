@@ -4,7 +4,10 @@ run's critic at (o, pi(o)) with the true one, by central finite differences on t
 
 The true dQ^pi/da_j at a state: restore the simulator's snapshot, act pi(o) + delta e_j for one
 agent step, then follow pi deterministically for ``--horizon`` steps, summing gamma^t r; the same
-with -delta; the difference over 2 delta (normalised actions, the critic's units). States are
+with -delta; the difference over 2 delta (normalised actions, the critic's units). With
+``--pairs N`` the reference is instead the slope of the return fitted to N antithetic pairs of
+Gaussian perturbations of all actions at once: the gradient smoothed over the exploration noise,
+which is what a critic can learn from exploration data when the return is a staircase. States are
 taken from a deterministic run of pi on the scenario at ``--states`` random agent steps with the
 pulses enabled. Prints, per action, the fraction of states where the finite difference is exactly
 zero, the fraction of the others where the signs agree, and the correlation of the two gradients.
@@ -37,6 +40,9 @@ def main() -> int:
     ap.add_argument("--states", type=int, default=40)
     ap.add_argument("--delta", type=float, default=0.02)
     ap.add_argument("--horizon", type=int, default=1000)
+    ap.add_argument("--pairs", type=int, default=0,
+                    help="0: central differences per action; N: the slope fitted to N antithetic pairs "
+                         "a +- eps, eps ~ N(0, delta^2) in every action at once (the exploration-smoothed gradient)")
     ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
                     help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -65,22 +71,28 @@ def main() -> int:
         if k in picks and env.sim.sig[hold][0] < 0.5:
             snap = env.sim.snapshot()
             steps0 = env._steps
-            g = np.zeros(len(a))
-            for j in range(len(a)):
-                q = []
-                for sign in (1.0, -1.0):
-                    env.sim.restore(snap)
-                    env._steps = steps0
-                    act = a.copy()
-                    act[j] += sign * args.delta
-                    o, r, term, _, _ = env.step(np.clip(act, -1, 1))
-                    ret, disc = r, 1.0
-                    for _ in range(args.horizon):
-                        disc *= gamma
-                        o, r, term, _, _ = env.step(pi(o))
-                        ret += disc * r
-                    q.append(ret)
-                g[j] = (q[0] - q[1]) / (2 * args.delta)
+            def rollout(first: np.ndarray) -> float:
+                """Discounted return of acting ``first`` now, then pi, from the snapshot."""
+                env.sim.restore(snap)
+                env._steps = steps0
+                o, r, _, _, _ = env.step(np.clip(first, -1, 1))
+                ret, disc = r, 1.0
+                for _ in range(args.horizon):
+                    disc *= gamma
+                    o, r, _, _, _ = env.step(pi(o))
+                    ret += disc * r
+                return ret
+
+            if args.pairs == 0:
+                # central differences, one action at a time
+                g = np.array([(rollout(a + args.delta * e) - rollout(a - args.delta * e)) / (2 * args.delta)
+                              for e in np.eye(len(a))])
+            else:
+                # the exploration-smoothed slope: antithetic pairs a +- eps, eps ~ N(0, delta^2 I),
+                # (R(a + eps) - R(a - eps)) / 2 = g . eps + noise, solved by least squares
+                eps = args.delta * rng.standard_normal((args.pairs, len(a)))
+                half = np.array([(rollout(a + e) - rollout(a - e)) / 2 for e in eps])
+                g = np.linalg.lstsq(eps, half, rcond=None)[0]
             env.sim.restore(snap)
             env._steps = steps0
             o_t = torch.as_tensor(obs, dtype=torch.float32)[None]

@@ -37,8 +37,11 @@ def _const_int(node) -> int | None:
 _M = re.compile(r"m\d+")
 
 
-def _m_names(node) -> set[int]:
-    return {int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name) and _M.fullmatch(x.id)}
+def _m_names(node, ctx: type | None = None) -> set[int]:
+    """The offsets of the scalar-replaced elements ``m<offset>`` that ``node`` names (only the
+    loads or only the stores with ``ctx`` ast.Load or ast.Store)."""
+    return {int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name) and _M.fullmatch(x.id)
+            and (ctx is None or isinstance(x.ctx, ctx))}
 
 
 def _place(stmts: list, kinds: dict[int, str | None]) -> list:
@@ -464,7 +467,7 @@ class _Gen:
             def visit_Assign(self, node):
                 self.generic_visit(node)
                 if len(node.targets) == 1 and isinstance(node.targets[0], ast.Name) \
-                        and re.fullmatch(r"m\d+", node.targets[0].id):
+                        and _M.fullmatch(node.targets[0].id):
                     node.value = ast.Call(func=ast.Name(id="float", ctx=ast.Load()), args=[node.value], keywords=[])
                 return node
 
@@ -473,12 +476,10 @@ class _Gen:
         writes: set[int] = set()
 
         def m_loads(node):
-            return [int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name)
-                    and isinstance(x.ctx, ast.Load) and re.fullmatch(r"m\d+", x.id)]
+            return _m_names(node, ast.Load)
 
         def m_stores(node):
-            return [int(x.id[1:]) for x in ast.walk(node) if isinstance(x, ast.Name)
-                    and isinstance(x.ctx, ast.Store) and re.fullmatch(r"m\d+", x.id)]
+            return _m_names(node, ast.Store)
 
         def flow(stmts, defined):
             for s in stmts:
@@ -491,18 +492,18 @@ class _Gen:
                     ue.update(a for a in m_loads(head) if a not in defined)
                     flow(s.body + s.orelse, set(defined))
                 elif isinstance(s, ast.AugAssign):
-                    ue.update(a for a in m_loads(s) + m_stores(s.target) if a not in defined)
+                    ue.update(a for a in m_loads(s) | m_stores(s.target) if a not in defined)
                     writes.update(m_stores(s))
-                    defined = defined | set(m_stores(s))
+                    defined = defined | m_stores(s)
                 else:
                     ue.update(a for a in m_loads(s) if a not in defined)
                     st = m_stores(s)
                     writes.update(st)
-                    defined = defined | set(st)
+                    defined = defined | st
             return defined
 
         defined = flow(mod.body, set())
-        touched = {int(x.id[1:]) for x in ast.walk(mod) if isinstance(x, ast.Name) and re.fullmatch(r"m\d+", x.id)}
+        touched = _m_names(mod)
         views = {x.id for x in ast.walk(mod) if isinstance(x, ast.Name) and x.id in sizes and x.id.startswith("v")}
         return dict(tree=mod, ue=ue, bound=bound, writes=writes, defined=defined, touched=touched, views=views)
 

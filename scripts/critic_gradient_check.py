@@ -56,8 +56,7 @@ def main() -> int:
     td3, gamma = trainer.td3, trainer.cfg.gamma
 
     def pi(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return td3.actor(torch.as_tensor(obs, dtype=torch.float32)[None]).numpy()[0].astype(np.float64)
+        return td3.act(obs, explore=False)
 
     env = DiagramEnv(args.diagram, scenario=args.scenario, overrides=overrides)
     hold = env.sim._signal_slice("seq.hold")

@@ -3,6 +3,7 @@ DC link: after the start-up (pulses released at ~0.05 s, the load ramping in) u_
 the ±5 % band of 3600 V, and the agent acts (its actions are not the held zeros)."""
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -13,12 +14,18 @@ import blocksim
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@functools.lru_cache(maxsize=None)
+def shipped_run(name: str):
+    """The first 2 s of the shipped diagram with its shipped policy (one run shared by the tests)."""
+    sim = blocksim.load(os.path.join(ROOT, "diagrams", f"{name}.yaml")).compile()
+    return sim.run(stop_time=2.0, log=None)
+
+
 @pytest.mark.parametrize("name", ["dual_rectifier_drl", "single_rectifier_drl"])
 def test_shipped_policy_holds_the_link(name):
-    sim = blocksim.load(os.path.join(ROOT, "diagrams", f"{name}.yaml")).compile()
-    r = sim.run(stop_time=1.2, log=None)
+    r = shipped_run(name)
     t, udc, act = r.time, r["dc.udc"], r["agent.action"]
-    after = t >= 0.3
+    after = (t >= 0.3) & (t <= 1.2)
     assert np.max(np.abs(udc[after] - 3600.0)) < 0.05 * 3600.0
     assert np.max(np.abs(act[after, 0])) > 1.0          # U_dRL in volts: the policy is acting
     held = t < 0.02                                     # pre-charge: pulses blocked, actions held at 0
@@ -32,8 +39,7 @@ def test_integral_action_zeroes_the_true_mean_error(name):
     whole periods of the 100 Hz ripple, from every base step. The agent samples at 1 kHz; without
     the 1 ms average in front of it (docs/training.md, "Anti-aliasing") the switching ripple's
     alias held the true mean 1.2 V off while the mean of the samples was zero."""
-    sim = blocksim.load(os.path.join(ROOT, "diagrams", f"{name}.yaml")).compile()
-    r = sim.run(stop_time=2.0, log=None)
+    r = shipped_run(name)
     t, udc = r.time, r["dc.udc"].ravel()
     window = (t >= 1.0 - 1e-9) & (t < 2.0 - 1e-9)
     assert abs(np.mean(udc[window]) - 3600.0) < 0.5

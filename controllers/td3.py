@@ -153,6 +153,10 @@ class TD3Config:
     target_update_on: str = "agent_steps"
     """"agent_steps" (the study: every ``target_update_every`` agent steps) or
     "policy_update" (the authors' code: right after each delayed actor update)."""
+    target_q: str = "min"
+    """"min": the TD target bootstraps from min(Q1_targ, Q2_targ), TD3's clipped double Q (study,
+    authors). "mean": from their mean, a diagnostic that removes the clipped double Q's
+    underestimation (docs/training.md, "Critic convergence"); not TD3."""
     policy_delay: int = 2
     """The actor (and, for "policy_update", the targets) update every this many critic updates
     (study and authors: 2)."""
@@ -225,6 +229,8 @@ class TD3Config:
                              + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad))
         if self.critic_form not in CRITIC_FORMS:
             raise ValueError(f"critic_form must be one of {CRITIC_FORMS}, got {self.critic_form!r}")
+        if self.target_q not in ("min", "mean"):
+            raise ValueError(f"target_q must be 'min' or 'mean', got {self.target_q!r}")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")
@@ -514,7 +520,8 @@ class TD3:
             noise = (noise * self.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
             mu_next = self.actor_target(next_obs)
             next_act = (mu_next + noise).clamp_(-1.0, 1.0)
-            q_next = self.critic_target(next_obs, next_act, mu_next).amin(dim=0)
+            q_both = self.critic_target(next_obs, next_act, mu_next)
+            q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
             y = rew + cfg.gamma * not_done * q_next
             mu = self.actor(obs) if cfg.critic_form == "advantage" else None
 

@@ -9,7 +9,9 @@ with -delta; the difference over 2 delta (normalised actions, the critic's units
 Gaussian perturbations of all actions at once: the gradient smoothed over the exploration noise,
 which is what a critic can learn from exploration data when the return is a staircase. States are
 taken from a deterministic run of pi on the scenario at ``--states`` random agent steps with the
-pulses enabled. Prints, per action, the fraction of states where the finite difference is exactly
+pulses enabled. Prints the critic's value Q1(o, pi(o)) against the return of pi from the same
+states (mean, correlation, rms error: a critic whose values are off has no reason to have the
+right slope), then, per action, the fraction of states where the finite difference is exactly
 zero, the fraction of the others where the signs agree, and the correlation of the two gradients.
 
 Run: ``.venv/bin/python scripts/critic_gradient_check.py RUN_DIR [--diagram
@@ -64,7 +66,7 @@ def main() -> int:
     picks = set(rng.choice(np.arange(100, env.max_steps - args.horizon - 1), size=args.states, replace=False).tolist())
 
     obs, _ = env.reset(seed=args.seed)
-    true_g, critic_g = [], []
+    true_g, critic_g, returns, q_values = [], [], [], []
     for k in range(env.max_steps - args.horizon - 1):
         a = pi(obs)
         if k in picks and env.sim.sig[hold][0] < 0.5:
@@ -92,18 +94,26 @@ def main() -> int:
                 eps = args.delta * rng.standard_normal((args.pairs, len(a)))
                 half = np.array([(rollout(a + e) - rollout(a - e)) / 2 for e in eps])
                 g = np.linalg.lstsq(eps, half, rcond=None)[0]
+            returns.append(rollout(a))
             env.sim.restore(snap)
             env._steps = steps0
             o_t = torch.as_tensor(obs, dtype=torch.float32)[None]
             a_t = torch.as_tensor(a, dtype=torch.float32)[None].requires_grad_(True)
-            td3.critic.q1(o_t, a_t, a_t.detach()).sum().backward()   # mu = pi(o): used by an advantage-form critic
+            q = td3.critic.q1(o_t, a_t, a_t.detach()).sum()   # mu = pi(o): used by an advantage-form critic
+            q.backward()
+            q_values.append(float(q.detach()))
             true_g.append(g)
             critic_g.append(a_t.grad.numpy()[0].astype(np.float64))
-            print(f"t = {env.sim.t:6.3f} s  true {np.array2string(g, precision=3)}  "
-                  f"critic {np.array2string(critic_g[-1], precision=3)}", flush=True)
+            print(f"t = {env.sim.t:6.3f} s  return {returns[-1]:8.3f}  Q1 {q_values[-1]:8.3f}  "
+                  f"true {np.array2string(g, precision=3)}  critic {np.array2string(critic_g[-1], precision=3)}",
+                  flush=True)
         obs, _, _, _, _ = env.step(a)
 
     true_g, critic_g = np.array(true_g), np.array(critic_g)
+    returns, q_values = np.array(returns), np.array(q_values)
+    # a critic whose values are off has no reason to have the right slope: its values first
+    print(f"value: return of pi mean {returns.mean():.3f}, Q1(o, pi(o)) mean {q_values.mean():.3f}, "
+          f"correlation {np.corrcoef(returns, q_values)[0, 1]:+.2f}, rms error {np.sqrt(np.mean((q_values - returns) ** 2)):.3f}")
     names = trainer.spec.action_names or [f"a{j}" for j in range(true_g.shape[1])]
     for j, name in enumerate(names):
         moved = true_g[:, j] != 0.0          # where the finite difference saw any effect at all

@@ -1,0 +1,125 @@
+#!/usr/bin/env python
+"""Does TD3's actor update improve the policy? Moves a training run's actor along the critic's
+deterministic policy gradient and measures the change of the episode's return on the simulator.
+
+The direction is d = grad_theta mean_s Q1(s, pi_theta(s)) over the observations of one
+deterministic run of pi on the scenario (the states the actor update sees, up to the replay's
+exploration): what an actor step of TD3 follows. The actor's parameters are set to
+theta +- eta d/|d| with eta chosen so that the actions move by ``--rms`` (rms over the same
+states, normalised units), and the return R (the sum of the rewards of the deterministic
+episode, the quantity training maximises) is measured at both. The same is done along
+``--random`` random directions of the same action change, which gives the scale of R's change
+along a direction that carries no information. A useful critic gives R(+) > R(-) along d, by
+more than along the random directions.
+
+Run: ``.venv/bin/python scripts/actor_step_check.py RUN_DIR [--scenario all_situation]
+[--rms 0.005 0.01 0.02] [--random 4] [--td3 KEY=VALUE] [--set NAME=VALUE]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+
+def main() -> int:
+    import torch
+    from controllers.env import DiagramEnv
+    from controllers.train import Trainer, parse_config_overrides
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    ap.add_argument("--scenario", default="all_situation")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rms", type=float, nargs="+", default=[0.005, 0.01, 0.02],
+                    help="rms action change of each step, normalised units")
+    ap.add_argument("--random", type=int, default=4, help="random directions for the scale of R's change")
+    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
+                    help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
+    args = ap.parse_args()
+    overrides = {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
+
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
+                      td3_overrides=parse_config_overrides(args.td3))
+    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    td3 = trainer.td3
+    actor = td3.actor
+    params = [p for p in actor.parameters()]
+    theta0 = [p.detach().clone() for p in params]
+    env = DiagramEnv(args.diagram, scenario=args.scenario, overrides=overrides)
+    hold = env.sim._signal_slice("seq.hold")
+
+    def episode() -> tuple[float, np.ndarray]:
+        """Return (sum of rewards) of the deterministic policy, and its observations with the pulses on."""
+        obs, _ = env.reset(seed=args.seed)
+        total, seen = 0.0, []
+        for _ in range(env.max_steps):
+            if env.sim.sig[hold][0] < 0.5:
+                seen.append(obs)
+            obs, r, terminated, truncated, _ = env.step(td3.act(obs, explore=False))
+            total += r
+            if terminated or truncated:
+                break
+        return total, np.array(seen)
+
+    def set_theta(direction: list[torch.Tensor] | None, eta: float) -> None:
+        with torch.no_grad():
+            for p, p0, dp in zip(params, theta0, direction or [None] * len(params)):
+                p.copy_(p0 if dp is None else p0 + eta * dp)
+
+    r0, states = episode()
+    s = torch.as_tensor(states, dtype=torch.float32)
+    # the critic's ascent direction, as TD3's actor loss -mean Q1(s, pi(s)) gives it
+    actor.zero_grad()
+    mu = actor(s)
+    q = td3.critic.q1(s, mu, mu.detach()).mean()
+    grad = torch.autograd.grad(q, params)
+    with torch.no_grad():
+        a0 = actor(s)
+
+    def unit(direction: list[torch.Tensor]) -> list[torch.Tensor]:
+        """The direction scaled so that a unit step moves the actions by 1 rms (first order)."""
+        eps = 1e-3
+        set_theta(direction, eps)
+        with torch.no_grad():
+            da = (actor(s) - a0) / eps
+        set_theta(None, 0.0)
+        scale = float(da.square().mean().sqrt())
+        return [g / scale for g in direction]
+
+    gen = torch.Generator().manual_seed(args.seed)
+    dirs = {"critic": unit(list(grad))}
+    for j in range(args.random):
+        dirs[f"random {j}"] = unit([torch.randn(p.shape, generator=gen) for p in params])
+    print(f"return of pi: {r0:.3f} over {env.max_steps} steps, {len(states)} states with the pulses on")
+    print("R(+) - R(pi), R(-) - R(pi) per step size")
+    print("direction   " + "".join(f"{'rms ' + format(x, 'g'):>24}" for x in args.rms))
+    results = {}
+    for name, d in dirs.items():
+        row = []
+        for x in args.rms:
+            set_theta(d, x)
+            rp, _ = episode()
+            set_theta(d, -x)
+            rm, _ = episode()
+            set_theta(None, 0.0)
+            row.append((rp - r0, rm - r0))
+        results[name] = [p - m for p, m in row]
+        print(f"{name:<10}  " + "".join(f"{p:+12.2f}{m:+12.2f}" for p, m in row), flush=True)
+    rand = np.array([v for k, v in results.items() if k != "critic"])
+    if rand.size:
+        print("R(+) - R(-): critic " + "  ".join(f"{v:+.3f}" for v in results["critic"])
+              + "; random directions' |R(+) - R(-)| median " + "  ".join(f"{v:.3f}" for v in np.median(np.abs(rand), axis=0)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -20,8 +20,10 @@ import math
 import numba
 import numpy as np
 
-from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, WidthError
+from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
+
+from .discrete import _period
 
 
 @register
@@ -151,7 +153,7 @@ class HBridge(Block):
 
     | port | direction | width | feedthrough | description |
     |---|---|---|---|---|
-    | gates | in | 2 | yes | upper switch of leg a and of leg b on (> 0.5) |
+    | gates | in | 2 | yes | fraction of the step the upper switch of leg a, of leg b is on (0 or 1 from a sampled PWM) |
     | enable | in | 1 | yes | pulses released (> 0.5); blocked: a diode bridge |
     | i | in | 1 | yes | AC current into the bridge, A |
     | e | in | 1 | yes | emf behind the winding, V (sets the voltage while blocked at i = 0) |
@@ -160,7 +162,8 @@ class HBridge(Block):
     | i_dc | out | 1 | | current into the DC link, A |
     | diode | out | 1 | | 1 while the pulses are blocked |
 
-    Equations. Pulses released: S = S_a − S_b ∈ {−1, 0, 1}; u_ab = S·u_dc; i_dc = S·i.
+    Equations. Pulses released: S = S_a − S_b ∈ {−1, 0, 1} (in [−1, 1], the step's mean, for
+    ``power.SPWM`` with interpolated edges); u_ab = S·u_dc; i_dc = S·i.
     Pulses blocked (diodes only): the conduction sign s is decided once per base step, at its
     start (a mode state held through the solver's stages, so that an intermediate stage that
     crosses zero cannot flip the voltage): s = sign(i) if i ≠ 0, else sign(e) if |e| > u_dc,
@@ -197,11 +200,7 @@ class HBridge(Block):
         udc = u[5]
         i = u[3]
         if u[2] > 0.5:
-            s = 0.0
-            if u[0] > 0.5:
-                s += 1.0
-            if u[1] > 0.5:
-                s -= 1.0
+            s = u[0] - u[1]
             y[0] = s * udc
             y[1] = s * i
             y[2] = 0.0
@@ -274,6 +273,39 @@ class AveragedHBridge(Block):
 _PWM_MODES = ("unipolar", "bipolar")
 
 
+@numba.njit(cache=True, nogil=True)
+def _triangle(ph: float) -> float:
+    """The carrier at phase ph (any real: taken modulo 1)."""
+    ph -= math.floor(ph)
+    return 1.0 - 4.0 * abs(ph - 0.5)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fraction_below(m: float, ph0: float, dph: float) -> float:
+    """Fraction of the phase interval [ph0, ph0 + dph) (0 ≤ ph0 < 1, 0 < dph < 1/2) in which the
+    triangular carrier is below m: the interval is cut at the carrier's vertices (phases 1/2 and
+    1), on each piece the carrier is linear and the crossing is found exactly."""
+    ph1 = ph0 + dph
+    below = 0.0
+    a = ph0
+    while a < ph1:
+        b = ph1
+        for vertex in (0.5, 1.0, 1.5):
+            if a < vertex < b:
+                b = vertex
+        ca = _triangle(a)           # the carrier is continuous: its values at the piece's ends
+        d = _triangle(b) - ca       # give the piece's line
+        if d == 0.0:
+            f = 1.0 if ca < m else 0.0
+        else:
+            x = (m - ca) / d
+            x = min(max(x, 0.0), 1.0)
+            f = x if d > 0.0 else 1.0 - x
+        below += f * (b - a)
+        a = b
+    return below / dph
+
+
 @register
 class SPWM(Block):
     """Sinusoidal PWM of one H-bridge: the modulating signal compared with a triangular carrier.
@@ -291,6 +323,15 @@ class SPWM(Block):
     (k−1)·360/(2N) degrees (unipolar) or (k−1)·360/N (bipolar): two unipolar bridges at 90°
     cancel the 2 f_c group in the summed current. The block is sampled: give it
     ``sample_time: dt`` (the base step), so that the switching state is held over each step.
+
+    ``interpolate: false`` (the default) compares m with c at the start of each step, so every
+    edge falls on the step grid (an edge moves by a whole step, 10 µs of u_dc across the winding,
+    when m changes by the carrier's slope times one step, 4 f_c·dt). ``interpolate: true`` places
+    the edges inside the step: with m held over the step [t, t + T) and c linear in time between
+    its vertices, S_a is the fraction of the step in which m > c (S_b likewise with −m), so
+    ``power.HBridge`` applies the step's mean terminal voltage, as a converter whose edges fall
+    anywhere in time does; the gates are then continuous in m. T is the block's sample period,
+    and f_c·T must be below 1/2 (at most one carrier vertex inside a step).
     """
 
     type_name = "power.SPWM"
@@ -298,6 +339,9 @@ class SPWM(Block):
         "f_carrier_hz": Param("float", 250.0, unit="Hz", min=0.0, doc="carrier frequency"),
         "shift_deg": Param("float", 0.0, unit="deg", doc="carrier phase shift, degrees of the carrier period"),
         "mode": Param("choice", "unipolar", choices=_PWM_MODES, structural=True, doc="'unipolar' or 'bipolar'"),
+        "interpolate": Param("bool", False,
+                             doc="false: gates 0/1 from m and c at the step's start (edges on the step grid); "
+                                 "true: the fraction of the step each gate is on (edges inside the step)"),
     }
     inputs = {"m": In(width=1, doc="modulating signal")}
     outputs = {"gates": Out(width=2, doc="S_a, S_b"), "carrier": Out(width=1, doc="carrier")}
@@ -305,18 +349,30 @@ class SPWM(Block):
 
     def pack(self):
         v = self.values
-        return np.array([v["f_carrier_hz"], v["shift_deg"] / 360.0, float(_PWM_MODES.index(v["mode"]))])
+        interpolated = bool(v["interpolate"])
+        ts = _period(self) if interpolated else 0.0
+        if interpolated and not v["f_carrier_hz"] * ts < 0.5:
+            raise ParamError(f"parameter 'interpolate': edges inside the step need f_carrier_hz · sample period < 1/2, "
+                             f"got {v['f_carrier_hz']:g} Hz · {ts:g} s")
+        return np.array([v["f_carrier_hz"], v["shift_deg"] / 360.0, float(_PWM_MODES.index(v["mode"])),
+                         float(interpolated), ts])
 
-    # p = [f_c, shift as a fraction of the period, mode]; y = [S_a, S_b, c]
+    # p = [f_c, shift as a fraction of the period, mode, interpolated, T]; y = [S_a, S_b, c]
     @staticmethod
     def output(t, x, z, u, p, y):
         ph = p[0] * t + p[1]
         ph -= math.floor(ph)
         c = 1.0 - 4.0 * abs(ph - 0.5)
         m = u[0]
-        sa = 1.0 if m > c else 0.0
+        if p[3] != 0.0:
+            sa = _fraction_below(m, ph, p[0] * p[4])
+        else:
+            sa = 1.0 if m > c else 0.0
         if p[2] == 0.0:
-            sb = 1.0 if -m > c else 0.0
+            if p[3] != 0.0:
+                sb = _fraction_below(-m, ph, p[0] * p[4])
+            else:
+                sb = 1.0 if -m > c else 0.0
         else:
             sb = 1.0 - sa
         y[0] = sa

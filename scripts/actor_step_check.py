@@ -40,6 +40,7 @@ def main() -> int:
     ap.add_argument("--rms", type=float, nargs="+", default=[0.005, 0.01, 0.02],
                     help="rms action change of each step, normalised units")
     ap.add_argument("--random", type=int, default=4, help="random directions for the scale of R's change")
+    ap.add_argument("--direction-seed", type=int, default=0, help="seed of the random directions")
     ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
                     help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -95,7 +96,7 @@ def main() -> int:
         scale = float(da.square().mean().sqrt())
         return [g / scale for g in direction]
 
-    gen = torch.Generator().manual_seed(args.seed)
+    gen = torch.Generator().manual_seed(args.direction_seed)
     dirs = {"critic": unit(list(grad))}
     for j in range(args.random):
         dirs[f"random {j}"] = unit([torch.randn(p.shape, generator=gen) for p in params])

@@ -62,7 +62,7 @@ DEFAULTS = {
     "avg": {"kv_rms": 25.0, "m_amp": 0.7122, "delta_rad": 0.3234, "udc0_v": 3600.0, "cd_f": 6e-3,
             "i_load_a": 0.0, "i0_a": 0.0},
 }
-DEFAULTS["pre"] = DEFAULTS["one"]
+DEFAULTS["pre"] = DEFAULTS["interp"] = DEFAULTS["one"]
 DEFAULTS["two_1us"] = DEFAULTS["two"]
 
 
@@ -85,6 +85,9 @@ def _sim(key: str):
         text = _text_variant(ONE_BRIDGE, "en:   {type: sources.Constant, params: {value: 1}}",
                              "en:   {type: sources.Constant, params: {value: 0}}", 1)
         return blocksim.load_string(text, name="power_precharge.yaml", base_dir=DIAGRAMS).compile()
+    if key == "interp":   # the one-bridge diagram with the PWM's edges placed inside the step
+        text = _text_variant(ONE_BRIDGE, "params: {shift_deg: shift_deg}", "params: {shift_deg: shift_deg, interpolate: true}", 1)
+        return blocksim.load_string(text, name="open_loop_interpolated.yaml", base_dir=DIAGRAMS).compile()
     if key == "two_1us":  # base step and PWM sample time 1 µs (the solver dt and both sample_time)
         text = _text_variant(TWO_BRIDGE, "1.0e-5", "1.0e-6", 3)
         return blocksim.load_string(text, name="power_two_bridge_1us.yaml", base_dir=DIAGRAMS).compile()
@@ -230,6 +233,62 @@ def test_switching_two_bridges_with_lc_filter_matches_solve_ivp():
     }
     assert max(err.values()) < 1e-6, err        # measured ≤ 6e-9 (i_f), 1.4e-10 (i), 9e-10 (u_dc)
     assert np.max(np.abs(ref[:, 3])) > 100.0     # the filter branch really carries current
+
+
+def test_interpolated_edges_match_solve_ivp():
+    """power.SPWM with ``interpolate: true``: each gate is the fraction of the step [t_k, t_k + dt)
+    in which the held m(t_k) is above the carrier (−m for S_b), here measured by sampling the
+    carrier formula at 4000 midpoints per step (so the reference duty is within 1.3e-4 of the
+    exact one); the circuit then integrates L di/dt = e − R i − S u_dc with that mean S over the
+    step, which solve_ivp reproduces from the reference duties."""
+    res = run("interp", 0.1)
+    t = res.time
+    m = 0.7122 * np.cos(W * t - 0.3234)
+    sub = (np.arange(4000) + 0.5) / 4000 * DT
+    ph = FC * (t[:, None] + sub[None, :])
+    c = 1.0 - 4.0 * np.abs(ph - np.floor(ph) - 0.5)
+    sa, sb = np.mean(m[:, None] > c, axis=1), np.mean(-m[:, None] > c, axis=1)
+    g = res["pwm.gates"]
+    assert np.max(np.abs(g[:, 0] - sa)) < 2e-4 and np.max(np.abs(g[:, 1] - sb)) < 2e-4
+    assert np.mean((g[:, 0] > 0) & (g[:, 0] < 1)) > 0.001           # edges really fall inside steps
+    s = (sa - sb)[:, None]
+    ref = switched_reference(t, s, 0.0, 3600.0, 21.6, lc_filter=False)
+    err_i = np.max(np.abs(res["xf.i"] - ref[:, 0])) / np.max(np.abs(ref[:, 0]))
+    err_u = np.max(np.abs(res["dc.udc"] - ref[:, 1]) / ref[:, 1])
+    assert err_i < 1e-4 and err_u < 1e-5, (err_i, err_u)
+
+
+def test_interpolated_edges_converge_where_sampled_edges_need_a_finer_step():
+    """The switching function's mean over each step is what a converter whose edges fall at any
+    time applies, so with the same modulating signal (held every 10 µs) the interpolated model
+    at a 10 µs step agrees with itself at 1 µs to a small fraction of the sampled model's error
+    at 10 µs (each edge on the step grid, up to 10 µs of u_dc across the winding late)."""
+    def udc(interpolate: bool, dt: float):
+        # the modulating signal held every 10 µs in every variant (as a 10 kHz controller's is),
+        # so that only the PWM's edges and the solver's step differ
+        text = _text_variant(TWO_BRIDGE, "1.0e-5", repr(dt), 3)
+        text = text.replace("  - mod.y -> pwm_a.m\n  - mod.y -> pwm_b.m",
+                            "  - mod.y -> hold.u\n  - hold.y -> pwm_a.m\n  - hold.y -> pwm_b.m")
+        text = text.replace("blocks:\n", "blocks:\n  hold:  {type: discrete.ZeroOrderHold, sample_time: 1.0e-5}\n", 1)
+        assert "hold.y" in text and "hold:" in text
+        if interpolate:
+            for leg in ("a", "b"):
+                text = text.replace(f"params: {{shift_deg: shift_{leg}_deg}}",
+                                    f"params: {{shift_deg: shift_{leg}_deg, interpolate: true}}")
+            assert text.count("interpolate: true") == 2
+        sim = blocksim.load_string(text, name="two.yaml", base_dir=DIAGRAMS).compile()
+        sim.set_params(DEFAULTS["two"])
+        res = sim.run(stop_time=0.1, log=None)
+        k = res.time >= 0.06
+        return np.interp(np.arange(0.06, 0.1, 1e-4), res.time[k], res["dc.udc"][k])
+    fine = udc(True, 1e-6)
+    err_interp = np.max(np.abs(udc(True, 1e-5) - fine))
+    err_sampled = np.max(np.abs(udc(False, 1e-5) - fine))
+    err_sampled_1us = np.max(np.abs(udc(False, 1e-6) - fine))
+    print(f"max |u_dc - interpolated at 1 µs|: interpolated 10 µs {err_interp:.4f} V, "
+          f"sampled 10 µs {err_sampled:.3f} V, sampled 1 µs {err_sampled_1us:.3f} V")
+    assert err_interp < 0.05 * err_sampled
+    assert err_sampled_1us < err_sampled      # the sampled model converges towards it
 
 
 # ----------------------------------------------------------------------------------------------

@@ -40,6 +40,8 @@ def main() -> int:
     ap.add_argument("--rms", type=float, nargs="+", default=[0.005, 0.01, 0.02],
                     help="rms action change of each step, normalised units")
     ap.add_argument("--random", type=int, default=4, help="random directions for the scale of R's change")
+    ap.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"), default=None,
+                    help="take the critic's direction from the states in [T0, T1) s only (R is still the whole episode's)")
     ap.add_argument("--direction-seed", type=int, default=0, help="seed of the random directions")
     ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
                     help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
@@ -62,8 +64,9 @@ def main() -> int:
         """Return (sum of rewards) of the deterministic policy, and its observations with the pulses on."""
         obs, _ = env.reset(seed=args.seed)
         total, seen = 0.0, []
+        t0, t1 = args.window if args.window else (-np.inf, np.inf)
         for _ in range(env.max_steps):
-            if env.sim.sig[hold][0] < 0.5:
+            if env.sim.sig[hold][0] < 0.5 and t0 <= env.sim.t < t1:
                 seen.append(obs)
             obs, r, terminated, truncated, _ = env.step(td3.act(obs, explore=False))
             total += r

@@ -282,6 +282,29 @@ def test_termination_stops_bootstrap_truncation_does_not():
     assert info2["critic_loss"] == pytest.approx(float(0.5 * (d2 * w).mean(1).sum()), rel=1e-5)
 
 
+def test_target_q_mean_bootstraps_from_the_mean_of_the_target_critics():
+    """target_q = "mean" (the diagnostic of docs/training.md): y = r + g (Q1' + Q2')/2, written
+    out here from the two target critics, and differs from TD3's min."""
+    cfg = TD3Config.study().with_overrides({"actor_lr": 1e-12, "critic_lr": 1e-12, "smooth_std": 0.0,
+                                            "batch_size": 4, "target_q": "mean"})
+    agent = TD3(2, 1, cfg)
+    b = _random_batch(np.random.default_rng(4), 4, 2, 1)
+    b["terminated"] = np.zeros(4)
+    with torch.no_grad():
+        o = torch.as_tensor(b["obs"], dtype=torch.float32)
+        o2 = torch.as_tensor(b["next_obs"], dtype=torch.float32)
+        q = agent.critic(o, torch.as_tensor(b["action"], dtype=torch.float32))
+        both = agent.critic_target(o2, agent.actor_target(o2).clamp(-1, 1))
+        r = torch.as_tensor(b["reward"], dtype=torch.float32)
+        y_mean = r + cfg.gamma * 0.5 * (both[0] + both[1])
+        y_min = r + cfg.gamma * torch.minimum(both[0], both[1])
+    assert float((y_mean - y_min).abs().max()) > 1e-4
+    info = agent.update(b)
+    np.testing.assert_allclose(info["td_abs"], (q - y_mean).abs().amax(0).numpy(), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="target_q"):
+        TD3Config.study().with_overrides({"target_q": "max"})
+
+
 # ---------------------------------------------------------------------------------------------
 # networks and config
 # ---------------------------------------------------------------------------------------------

@@ -199,6 +199,12 @@ class TD3Config:
     known controller (``training.init_linear``) a fresh critic's first gradients would undo it;
     this lets the critic learn that controller's values first."""
 
+    n_step: int = 1
+    """Rewards summed per stored transition (1: the study's one-step TD). With n > 1 the trainer
+    stores (s_k, a_k, sum_{j<n} gamma^j r_{k+1+j}, s_{k+n}) and the target bootstraps with
+    gamma^n: the action's effect on the next n rewards enters the target as measured rather
+    than through the critic's own slope at s_{k+1} (docs/training.md, "n-step returns")."""
+
     device: str = "cpu"
     """torch device of the networks."""
 
@@ -221,7 +227,7 @@ class TD3Config:
             "explore_std_min": self.explore_std_min >= 0, "buffer_size": self.buffer_size >= 1,
             "batch_size": self.batch_size >= 1, "learning_starts": self.learning_starts >= 0,
             "updates_per_step": self.updates_per_step >= 0, "actor_starts": self.actor_starts >= 0,
-            "bc_alpha": self.bc_alpha is None or self.bc_alpha > 0,
+            "bc_alpha": self.bc_alpha is None or self.bc_alpha > 0, "n_step": self.n_step >= 1,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -522,7 +528,7 @@ class TD3:
             next_act = (mu_next + noise).clamp_(-1.0, 1.0)
             q_both = self.critic_target(next_obs, next_act, mu_next)
             q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
-            y = rew + cfg.gamma * not_done * q_next
+            y = rew + cfg.gamma ** cfg.n_step * not_done * q_next
             mu = self.actor(obs) if cfg.critic_form == "advantage" else None
 
         # critic update: both critics in one fused forward, per-critic loss 1/(2M) sum w delta^2

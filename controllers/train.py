@@ -341,6 +341,7 @@ class Trainer:
         t0 = time.perf_counter()
         sim_s = learn_s = 0.0
         prev = None
+        hist, n_start = None, 0          # the episode's rows and the next n-step start (n_step > 1)
         reward_sum, err_abs, err_max, n_tr, n_up = 0.0, 0.0, 0.0, 0, 0
         losses, qs = [], []
         done_steps = 0
@@ -381,12 +382,23 @@ class Trainer:
                 if terminated_at is not None:
                     term[-1] = 1.0
                     rew[-1] += spec.terminal_reward
-                self.replay.add_batch(obs, act, rew, nxt, term)
+                if cfg.n_step == 1:
+                    self.replay.add_batch(obs, act, rew, nxt, term)
                 reward_sum += float(rew.sum())
                 e = np.abs(seq[1:][ok, 0])
                 err_abs += float(e.sum())
                 err_max = max(err_max, float(e.max()))
                 n_tr += int(ok.sum())
+            if cfg.n_step > 1 and count:
+                hist = rows if hist is None else np.vstack([hist, rows])
+                (o_n, a_n, r_n, o2_n, t_n), n_start = n_step_transitions(
+                    hist, n_start, cfg.n_step, cfg.gamma, d, m, spec.reward_scale, terminated_at is not None,
+                    spec.terminal_reward)
+                if o_n.shape[0]:
+                    self.replay.add_batch((o_n - self.obs_mean) / self.obs_std, a_n, r_n,
+                                          (o2_n - self.obs_mean) / self.obs_std, t_n)
+                hist, n_start = hist[n_start:], 0          # the rows a later window can still need
+            if ok.any():
                 for _ in range(int(ok.sum()) * cfg.updates_per_step):
                     if len(self.replay) < max(cfg.learning_starts, cfg.batch_size):
                         break
@@ -500,6 +512,44 @@ class Trainer:
         finally:
             bar.close()
         return self.curves
+
+
+def n_step_transitions(rows: np.ndarray, start: int, n: int, gamma: float, d: int, m: int, reward_scale: float,
+                       terminated: bool, terminal_reward: float) -> tuple[tuple[np.ndarray, ...], int]:
+    """The n-step transitions of an episode's recorded rows [o(i), a(i), r(i), valid(i)] (r(i) the
+    reward of arriving at o(i)) that start at ``start`` or later and are complete: for start i,
+    (o(i), a(i), sum_{j=1..n} gamma^(j-1) reward_scale r(i+j), o(i+n), 0), kept when rows i..i+n
+    are all valid. With ``terminated`` the last row ends the episode: the windows that reach it
+    are cut there, get ``terminal_reward`` (discounted to their start) and terminated = 1. The
+    windows of an episode that ends by its time limit with fewer than n rows left are dropped.
+    Returns ((obs, act, rew, next_obs, terminated), the next start) with raw (unnormalised)
+    observations."""
+    k_rows = rows.shape[0]
+    last = k_rows - 1
+    stop = k_rows - n if not terminated else last         # starts [start, stop) are complete
+    starts = np.arange(start, max(stop, start))
+    obs, act, rew, nxt, term = [], [], [], [], []
+    valid = rows[:, d + m + 1] > 0.5
+    disc = gamma ** np.arange(n)
+    for i in starts:
+        end = min(i + n, last)
+        if not valid[i:end + 1].all():
+            continue
+        r = rows[i + 1:end + 1, d + m] * reward_scale
+        ret = float(np.dot(disc[:r.size], r))
+        cut = terminated and i + n >= last
+        if cut:
+            ret += gamma ** (last - i - 1) * terminal_reward
+        obs.append(rows[i, :d])
+        act.append(rows[i, d:d + m])
+        rew.append(ret)
+        nxt.append(rows[end, :d])
+        term.append(1.0 if cut else 0.0)
+    if not obs:
+        empty = np.zeros((0, d))
+        return (empty, np.zeros((0, m)), np.zeros(0), empty, np.zeros(0)), int(max(stop, start))
+    return ((np.array(obs), np.array(act), np.array(rew), np.array(nxt), np.array(term)),
+            int(max(stop, start)))
 
 
 def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:

@@ -13,7 +13,9 @@ along a direction that carries no information. A useful critic gives R(+) > R(-)
 more than along the random directions.
 
 Run: ``.venv/bin/python scripts/actor_step_check.py RUN_DIR [--scenario all_situation]
-[--rms 0.005 0.01 0.02] [--random 4] [--td3 KEY=VALUE] [--set NAME=VALUE]``.
+[--rms 0.005 0.01 0.02] [--random 4] [--bias] [--window T0 T1] [--td3 KEY=VALUE]
+[--set NAME=VALUE]``. It also prints the critic's mean dQ1/da over the states, and with ``--bias``
+the return's change when each action's output bias alone moves by +-rms.
 """
 from __future__ import annotations
 
@@ -42,6 +44,9 @@ def main() -> int:
     ap.add_argument("--random", type=int, default=4, help="random directions for the scale of R's change")
     ap.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"), default=None,
                     help="take the critic's direction from the states in [T0, T1) s only (R is still the whole episode's)")
+    ap.add_argument("--bias", action="store_true",
+                    help="also move each action's output bias (before the tanh) by +-rms alone: the effect of a "
+                         "constant shift of that action, to set against the critic's mean dQ1/da")
     ap.add_argument("--direction-seed", type=int, default=0, help="seed of the random directions")
     ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
                     help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
@@ -86,6 +91,8 @@ def main() -> int:
     mu = actor(s)
     q = td3.critic.q1(s, mu, mu.detach()).mean()
     grad = torch.autograd.grad(q, params)
+    a_s = actor(s).detach().requires_grad_(True)
+    dq_da = torch.autograd.grad(td3.critic.q1(s, a_s, a_s.detach()).sum(), a_s)[0].numpy()
     with torch.no_grad():
         a0 = actor(s)
 
@@ -104,6 +111,8 @@ def main() -> int:
     for j in range(args.random):
         dirs[f"random {j}"] = unit([torch.randn(p.shape, generator=gen) for p in params])
     print(f"return of pi: {r0:.3f} over {env.max_steps} steps, {len(states)} states with the pulses on")
+    print("critic's dQ1/da over these states: mean " + np.array2string(dq_da.mean(0), precision=3)
+          + ", std " + np.array2string(dq_da.std(0), precision=3))
     print("R(+) - R(pi), R(-) - R(pi) per step size")
     print("direction   " + "".join(f"{'rms ' + format(x, 'g'):>24}" for x in args.rms))
     results = {}
@@ -118,6 +127,20 @@ def main() -> int:
             row.append((rp - r0, rm - r0))
         results[name] = [p - m for p, m in row]
         print(f"{name:<10}  " + "".join(f"{p:+12.2f}{m:+12.2f}" for p, m in row), flush=True)
+    if args.bias:
+        out_bias = params[-1]                    # the last layer's bias: one per action, before the tanh
+        for j in range(out_bias.numel()):
+            row = []
+            for x in args.rms:
+                onehot = [torch.zeros_like(p) for p in params]
+                onehot[-1][j] = 1.0
+                set_theta(onehot, x)
+                rp, _ = episode()
+                set_theta(onehot, -x)
+                rm, _ = episode()
+                set_theta(None, 0.0)
+                row.append((rp - r0, rm - r0))
+            print(f"bias {j:<5}  " + "".join(f"{p:+12.2f}{m:+12.2f}" for p, m in row), flush=True)
     rand = np.array([v for k, v in results.items() if k != "critic"])
     if rand.size:
         print("R(+) - R(-): critic " + "  ".join(f"{v:+.3f}" for v in results["critic"])

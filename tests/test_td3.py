@@ -282,9 +282,10 @@ def test_termination_stops_bootstrap_truncation_does_not():
     assert info2["critic_loss"] == pytest.approx(float(0.5 * (d2 * w).mean(1).sum()), rel=1e-5)
 
 
-def test_target_q_mean_bootstraps_from_the_mean_of_the_target_critics():
+def test_target_q_mean_and_n_step_targets():
     """target_q = "mean" (the diagnostic of docs/training.md): y = r + g (Q1' + Q2')/2, written
-    out here from the two target critics, and differs from TD3's min."""
+    out here from the two target critics, and differs from TD3's min; n_step = 5 bootstraps
+    with g^5."""
     cfg = TD3Config.study().with_overrides({"actor_lr": 1e-12, "critic_lr": 1e-12, "smooth_std": 0.0,
                                             "batch_size": 4, "target_q": "mean"})
     agent = TD3(2, 1, cfg)
@@ -301,6 +302,14 @@ def test_target_q_mean_bootstraps_from_the_mean_of_the_target_critics():
     assert float((y_mean - y_min).abs().max()) > 1e-4
     info = agent.update(b)
     np.testing.assert_allclose(info["td_abs"], (q - y_mean).abs().amax(0).numpy(), rtol=1e-5, atol=1e-6)
+    # n_step = 5: the stored reward is already the 5-step sum, the bootstrap is discounted by gamma^5
+    agent5 = TD3(2, 1, cfg.with_overrides({"n_step": 5, "target_q": "min"}))
+    with torch.no_grad():
+        q5 = agent5.critic(o, torch.as_tensor(b["action"], dtype=torch.float32))
+        both5 = agent5.critic_target(o2, agent5.actor_target(o2).clamp(-1, 1))
+        y5 = r + cfg.gamma ** 5 * torch.minimum(both5[0], both5[1])
+    info5 = agent5.update(b)
+    np.testing.assert_allclose(info5["td_abs"], (q5 - y5).abs().amax(0).numpy(), rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="target_q"):
         TD3Config.study().with_overrides({"target_q": "max"})
 

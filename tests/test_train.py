@@ -178,3 +178,40 @@ def test_init_linear_starts_the_actor_at_the_given_gains(tmp_path):
     np.testing.assert_allclose(forward(tr.policy(), obs), want, atol=4e-3)
     scratch = Trainer(path, str(tmp_path / "s"), seed=0, episodes=1, from_scratch=True)
     assert np.max(np.abs(forward(scratch.policy(), obs) - want)) > 0.1     # the Glorot start is something else
+
+
+def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():
+    """controllers.train.n_step_transitions against the definition written out here: windows of
+    n rewards discounted from their start, dropped when any row is invalid or too few rows are
+    left; with a termination the windows reaching the last row end there with the terminal reward
+    discounted to their start and terminated = 1."""
+    from controllers.train import n_step_transitions
+    d, m, n, g, scale = 2, 1, 3, 0.9, 2.0
+    rng = np.random.default_rng(0)
+    rows = np.zeros((12, d + m + 2))
+    rows[:, :d + m + 1] = rng.normal(size=(12, d + m + 1))
+    rows[:, d + m + 1] = 1.0
+    rows[5, d + m + 1] = 0.0                          # pulses held at row 5
+    (o, a, r, o2, t), nxt = n_step_transitions(rows, 0, n, g, d, m, scale, False, -100.0)
+    want = [i for i in range(12 - n) if rows[i:i + n + 1, d + m + 1].all()]
+    assert want == [0, 1, 6, 7, 8] and nxt == 12 - n
+    np.testing.assert_allclose(o, rows[want, :d])
+    np.testing.assert_allclose(a, rows[want, d:d + m])
+    np.testing.assert_allclose(o2, rows[[i + n for i in want], :d])
+    np.testing.assert_allclose(r, [scale * sum(g ** (j - 1) * rows[i + j, d + m] for j in range(1, n + 1)) for i in want])
+    assert not t.any()
+    # resuming from the returned start gives only the new windows
+    (o_b, *_), _ = n_step_transitions(rows, nxt, n, g, d, m, scale, False, -100.0)
+    assert o_b.shape[0] == 0
+    # a termination at the last row of rows[6:]: windows from 2, 3 and 4 reach it
+    tail = rows[6:]
+    (o, a, r, o2, t), _ = n_step_transitions(tail, 0, n, g, d, m, 1.0, True, -100.0)
+    np.testing.assert_array_equal(t, [0, 0, 1, 1, 1])
+    last = tail.shape[0] - 1
+    for k, i in enumerate(range(5)):
+        end = min(i + n, last)
+        ret = sum(g ** (j - 1) * tail[i + j, d + m] for j in range(1, end - i + 1))
+        if i + n >= last:
+            ret += g ** (last - i - 1) * -100.0
+        assert r[k] == pytest.approx(ret, rel=1e-12)
+        np.testing.assert_allclose(o2[k], tail[end, :d])

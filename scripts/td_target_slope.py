@@ -1,0 +1,72 @@
+#!/usr/bin/env python
+"""Where does a critic's action slope come from? Regresses the parts of the TD target on the
+exploration noise over a training run's replay.
+
+For each stored transition (s, a, r, s') of a run whose actor did not move (critic-only runs,
+``--td3 actor_starts=1000000000``) the exploration noise is eps = a - mu(s). Because eps is
+independent of s, the least-squares slope of any quantity on eps is its mean sensitivity to the
+action. Printed with standard errors: the reward r; gamma V'(s') - V'(s) (the bootstrap, with
+V'(x) = mean of the target critics at (x, mu'(x)), so the state's own value is taken out); the
+TD target less the critic's value, y - Q(s, mu(s)); and the critic's own Q(s, a) - Q(s, mu(s)).
+A critic's slope that comes from the bootstrap while the reward's is zero comes from the
+critic's value gradient along the direction the action moves the next state.
+
+Run: ``.venv/bin/python scripts/td_target_slope.py RUN_DIR [--td3 KEY=VALUE]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+
+def main() -> int:
+    import torch
+    from controllers.train import Trainer, parse_config_overrides
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
+                    help="the run's TD3Config overrides given to blocksim train")
+    args = ap.parse_args()
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
+                      td3_overrides=parse_config_overrides(args.td3))
+    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    td3, replay, cfg = trainer.td3, trainer.replay, trainer.cfg
+    n = len(replay)
+    f32 = lambda x: torch.as_tensor(x[:n], dtype=torch.float32)   # noqa: E731
+    obs, act, nxt = f32(replay.obs), f32(replay.action), f32(replay.next_obs)
+    rew = replay.reward[:n].astype(float)
+    not_done = 1.0 - replay.terminated[:n].astype(float)
+    disc = cfg.gamma ** cfg.n_step
+    with torch.no_grad():
+        mu, mu_next = td3.actor(obs), td3.actor_target(nxt)
+        eps = (act - mu).double().numpy()
+        q_sa = td3.critic(obs, act, mu)[0].double().numpy()
+        q_smu = td3.critic(obs, mu, mu)[0].double().numpy()
+        v_next = td3.critic_target(nxt, mu_next, mu_next).mean(0).double().numpy()
+        v_now = td3.critic_target(obs, mu, mu).mean(0).double().numpy()
+    names = trainer.spec.action_names or [f"a{j}" for j in range(eps.shape[1])]
+    x = np.column_stack([eps, np.ones(n)])
+    xtx_inv = np.linalg.inv(x.T @ x)
+    print(f"{n} transitions; exploration noise std {np.array2string(eps.std(0), precision=4)}; slopes per unit of "
+          f"normalised action on {', '.join(names)}, each +- its standard error")
+    for label, y in (("reward r", rew),
+                     ("bootstrap gamma V'(s') - V'(s)", disc * not_done * v_next - v_now),
+                     ("TD target less value, y - Q(s, mu)", rew + disc * not_done * v_next - q_smu),
+                     ("critic Q(s, a) - Q(s, mu)", q_sa - q_smu)):
+        coef = xtx_inv @ x.T @ y
+        se = np.sqrt(np.diag(xtx_inv) * np.var(y - x @ coef))
+        print(f"{label:36s} " + "  ".join(f"{c:+8.3f} +- {e:.3f}" for c, e in zip(coef[:-1], se[:-1])))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

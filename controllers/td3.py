@@ -176,6 +176,11 @@ class TD3Config:
     """Exploration std multiplied by (1 - this) at each agent step (study: 2e-4)."""
     explore_std_min: float = 0.001
     """Floor of the exploration std (study: 0.001)."""
+    explore_correlation: float = 0.0
+    """Correlation rho of the exploration noise from one agent step to the next (0: white, the
+    study's). With rho > 0 the trainer draws n_k = rho n_(k-1) + sqrt(1 - rho^2) xi_k, xi_k ~
+    N(0, 1), times the step's std (an AR(1), Ornstein-Uhlenbeck-like noise with the same
+    per-step std and a correlation time of -1/ln(rho) steps), restarted at each episode."""
 
     # -- replay and schedule (used by the training loop) -------------------------------------
     buffer_size: int = 1_000_000
@@ -228,6 +233,7 @@ class TD3Config:
             "batch_size": self.batch_size >= 1, "learning_starts": self.learning_starts >= 0,
             "updates_per_step": self.updates_per_step >= 0, "actor_starts": self.actor_starts >= 0,
             "bc_alpha": self.bc_alpha is None or self.bc_alpha > 0, "n_step": self.n_step >= 1,
+            "explore_correlation": 0.0 <= self.explore_correlation < 1.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

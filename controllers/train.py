@@ -342,6 +342,7 @@ class Trainer:
         sim_s = learn_s = 0.0
         prev = None
         hist, n_start = None, 0          # the episode's rows and the next n-step start (n_step > 1)
+        unit = None                      # the AR(1) exploration noise's state (explore_correlation > 0)
         reward_sum, err_abs, err_max, n_tr, n_up = 0.0, 0.0, 0.0, 0, 0
         losses, qs = [], []
         done_steps = 0
@@ -353,7 +354,10 @@ class Trainer:
             for j in range(n):
                 stds[j] = std
                 std = max(std * (1.0 - cfg.explore_std_decay), cfg.explore_std_min)
-            self._p_noise[:n] = stds[:, None] * self.rng.standard_normal((n, self.act_dim))
+            xi = self.rng.standard_normal((n, self.act_dim))
+            if cfg.explore_correlation > 0.0:
+                xi, unit = ar1_noise(xi, cfg.explore_correlation, unit)
+            self._p_noise[:n] = stds[:, None] * xi
             ts = time.perf_counter()
             sim.advance(n * self.steps_per_hit)
             sim_s += time.perf_counter() - ts
@@ -512,6 +516,19 @@ class Trainer:
         finally:
             bar.close()
         return self.curves
+
+
+def ar1_noise(xi: np.ndarray, rho: float, state: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-variance AR(1) noise from white noise ``xi`` (steps × actions):
+    n_k = rho n_(k-1) + sqrt(1 - rho^2) xi_k, started at n_0 = xi_0 when ``state`` is None (so
+    every n_k has unit variance) and from ``state`` (the last n of the previous call) otherwise.
+    Returns (n, the new state)."""
+    out = np.empty_like(xi)
+    gain = math.sqrt(1.0 - rho * rho)
+    for j in range(xi.shape[0]):
+        state = xi[j].copy() if state is None else rho * state + gain * xi[j]
+        out[j] = state
+    return out, state.copy()
 
 
 def n_step_transitions(rows: np.ndarray, start: int, n: int, gamma: float, d: int, m: int, reward_scale: float,

@@ -215,3 +215,20 @@ def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():
             ret += g ** (last - i - 1) * -100.0
         assert r[k] == pytest.approx(ret, rel=1e-12)
         np.testing.assert_allclose(o2[k], tail[end, :d])
+
+
+def test_ar1_exploration_noise_has_unit_variance_and_lag_one_correlation_rho():
+    """controllers.train.ar1_noise: the AR(1) definition's stationary moments (variance 1,
+    autocorrelation rho^k at lag k), across calls that carry the state, on 200,000 steps."""
+    from controllers.train import ar1_noise
+    rng = np.random.default_rng(0)
+    rho, state, parts = 0.95, None, []
+    for _ in range(200):                                      # chunks of 1,000 steps, 2 actions
+        part, state = ar1_noise(rng.standard_normal((1000, 2)), rho, state)
+        parts.append(part)
+    x = np.concatenate(parts)
+    assert np.var(x, axis=0) == pytest.approx([1.0, 1.0], abs=0.04)
+    for lag in (1, 10):
+        c = np.mean(x[lag:] * x[:-lag], axis=0) / np.var(x, axis=0)
+        assert c == pytest.approx([rho ** lag, rho ** lag], abs=0.02)
+    assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.02    # the actions' noises stay independent

@@ -25,20 +25,17 @@ import sys
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from run_dir import add_run_args, load_trainer, simulator_overrides  # noqa: E402
 
 
 def main() -> int:
     import torch
     from controllers.env import DiagramEnv
-    from controllers.train import Trainer, parse_config_overrides
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run_dir")
-    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    add_run_args(ap)
     ap.add_argument("--scenario", default="all_situation")
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rms", type=float, nargs="+", default=[0.005, 0.01, 0.02],
                     help="rms action change of each step, normalised units")
     ap.add_argument("--random", type=int, default=4, help="random directions for the scale of R's change")
@@ -48,16 +45,9 @@ def main() -> int:
                     help="also move each action's output bias (before the tanh) by +-rms alone: the effect of a "
                          "constant shift of that action, to set against the critic's mean dQ1/da")
     ap.add_argument("--direction-seed", type=int, default=0, help="seed of the random directions")
-    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
-                    help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
     args = ap.parse_args()
-    overrides = {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
-
-    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
-                      td3_overrides=parse_config_overrides(args.td3))
-    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    overrides = simulator_overrides(args)
+    trainer = load_trainer(args)
     td3 = trainer.td3
     actor = td3.actor
     params = [p for p in actor.parameters()]
@@ -115,8 +105,8 @@ def main() -> int:
           + ", std " + np.array2string(dq_da.std(0), precision=3))
     print("R(+) - R(pi), R(-) - R(pi) per step size")
     print("direction   " + "".join(f"{'rms ' + format(x, 'g'):>24}" for x in args.rms))
-    results = {}
-    for name, d in dirs.items():
+    def both_sides(name: str, d: list[torch.Tensor]) -> list[float]:
+        """R(theta0 +- x d) - R(pi) for each step size x, printed; returns R(+) - R(-) per x."""
         row = []
         for x in args.rms:
             set_theta(d, x)
@@ -125,22 +115,15 @@ def main() -> int:
             rm, _ = episode()
             set_theta(None, 0.0)
             row.append((rp - r0, rm - r0))
-        results[name] = [p - m for p, m in row]
         print(f"{name:<10}  " + "".join(f"{p:+12.2f}{m:+12.2f}" for p, m in row), flush=True)
+        return [p - m for p, m in row]
+
+    results = {name: both_sides(name, d) for name, d in dirs.items()}
     if args.bias:
-        out_bias = params[-1]                    # the last layer's bias: one per action, before the tanh
-        for j in range(out_bias.numel()):
-            row = []
-            for x in args.rms:
-                onehot = [torch.zeros_like(p) for p in params]
-                onehot[-1][j] = 1.0
-                set_theta(onehot, x)
-                rp, _ = episode()
-                set_theta(onehot, -x)
-                rm, _ = episode()
-                set_theta(None, 0.0)
-                row.append((rp - r0, rm - r0))
-            print(f"bias {j:<5}  " + "".join(f"{p:+12.2f}{m:+12.2f}" for p, m in row), flush=True)
+        for j in range(params[-1].numel()):      # the last layer's bias: one per action, before the tanh
+            onehot = [torch.zeros_like(p) for p in params]
+            onehot[-1][j] = 1.0
+            both_sides(f"bias {j}", onehot)
     rand = np.array([v for k, v in results.items() if k != "critic"])
     if rand.size:
         print("R(+) - R(-): critic " + "  ".join(f"{v:+.3f}" for v in results["critic"])

@@ -25,36 +25,26 @@ import sys
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from run_dir import add_run_args, load_trainer, simulator_overrides  # noqa: E402
 
 
 def main() -> int:
     import torch
     from controllers.env import DiagramEnv
-    from controllers.train import Trainer, parse_config_overrides
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run_dir")
-    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    add_run_args(ap)
     ap.add_argument("--scenario", default="all_situation")
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--states", type=int, default=40)
     ap.add_argument("--delta", type=float, default=0.02)
     ap.add_argument("--horizon", type=int, default=1000)
     ap.add_argument("--pairs", type=int, default=0,
                     help="0: central differences per action; N: the slope fitted to N antithetic pairs "
                          "a +- eps, eps ~ N(0, delta^2) in every action at once (the exploration-smoothed gradient)")
-    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
-                    help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
     args = ap.parse_args()
-    overrides = {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
-
-    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
-                      td3_overrides=parse_config_overrides(args.td3))
-    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    overrides = simulator_overrides(args)
+    trainer = load_trainer(args)
     td3, gamma = trainer.td3, trainer.cfg.gamma
 
     def pi(obs: np.ndarray) -> np.ndarray:

@@ -21,24 +21,17 @@ import sys
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from run_dir import add_run_args, load_trainer  # noqa: E402
 
 
 def main() -> int:
     import torch
-    from controllers.train import Trainer, parse_config_overrides
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run_dir")
-    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
-                    help="the run's TD3Config overrides given to blocksim train")
+    add_run_args(ap, simulator=False)
     args = ap.parse_args()
-    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
-                      td3_overrides=parse_config_overrides(args.td3))
-    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    trainer = load_trainer(args)
     td3, replay, cfg = trainer.td3, trainer.replay, trainer.cfg
     n = len(replay)
     f32 = lambda x: torch.as_tensor(x[:n], dtype=torch.float32)   # noqa: E731

@@ -1,0 +1,41 @@
+"""What the diagnostic scripts share: the arguments that name a training run and the simulator's
+overrides, and loading the run's trainer from its checkpoint.
+
+Used by ``critic_gradient_check.py``, ``actor_step_check.py`` and ``td_target_slope.py``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
+
+
+def add_run_args(ap: argparse.ArgumentParser, simulator: bool = True) -> None:
+    """RUN_DIR, --diagram, --seed and --td3; with ``simulator`` also --set (parameter overrides
+    of the simulator the script runs, e.g. dt_s=1e-6 or ba.pwm_interpolate=0)."""
+    ap.add_argument("run_dir")
+    ap.add_argument("--diagram", default=os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml"))
+    ap.add_argument("--seed", type=int, default=0, help="the run's seed")
+    ap.add_argument("--td3", action="append", default=[], metavar="KEY=VALUE",
+                    help="the run's TD3Config overrides given to blocksim train (e.g. critic_form=advantage)")
+    if simulator:
+        ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
+
+
+def simulator_overrides(args: argparse.Namespace) -> dict[str, float]:
+    """The --set pairs as a parameter-override dict."""
+    return {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
+
+
+def load_trainer(args: argparse.Namespace):
+    """The run's Trainer with its checkpoint loaded (networks, replay, counters)."""
+    from controllers.train import Trainer, parse_config_overrides
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
+                      td3_overrides=parse_config_overrides(args.td3))
+    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    return trainer

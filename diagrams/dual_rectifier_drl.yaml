@@ -178,14 +178,17 @@ metrics:
 training:
   agent: agent                        # the controllers.DRLAgent block
   scenario: scenarios/all_situation.yaml
-  episodes: 40
+  episodes: 24
   preset: study                       # TD3Config.study() (MathWorks rlTD3Agent values) or authors
-  # TD3Config overrides of the study preset, for the warm start (docs/training.md): the critic
-  # learns the warm-started controller's values for 50,000 updates before the actor moves, the
-  # actor moves 100x slower than the study's 1e-3 (a 1e-3 Adam step is 1 V of U_qRL per update,
-  # which this plant does not tolerate), the exploration stays at 0.02 so the critic keeps
-  # seeing the actions' effect
-  config: {hidden: [64, 32], actor_lr: 1.0e-5, actor_starts: 50000, explore_std: 0.02, explore_std_decay: 0.0}
+  # TD3Config overrides of the study preset, for the warm start (docs/training.md, "The fine-tuning
+  # settings"): the critic learns the warm-started controller's values for 80,000 updates before
+  # the actor moves, with its targets updated every agent step (tau 0.02: the study's 0.005 every
+  # 10 steps needs ~40 episodes to converge); the exploration is slowly varying (AR(1), 100 ms
+  # correlation, std 0.01), without which the critic's action gradient points the wrong way; the
+  # actor moves 5000x slower than the study's 1e-3, and the run's checkpoints are validated
+  # (scripts/select_policy.py) because the improvement peaks after a few episodes
+  config: {hidden: [64, 32], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
+           explore_correlation: 0.99, target_update_every: 1, tau: 0.02, smooth_std: 0.01, smooth_std_decay: 0.0}
   prioritized: true                   # PER (sum tree); false: uniform replay
   per: {alpha: 0.6, beta0: 0.4, eps: 1.0e-6, beta_updates: 500000}   # beta: beta0 -> 1 over this many updates
   chunk_agent_steps: 10               # agent steps per compiled chunk (the actor is written back after each)

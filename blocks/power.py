@@ -362,19 +362,16 @@ class SPWM(Block):
     def output(t, x, z, u, p, y):
         ph = p[0] * t + p[1]
         ph -= math.floor(ph)
-        c = 1.0 - 4.0 * abs(ph - 0.5)
+        c = _triangle(ph)
         m = u[0]
+        unipolar = p[2] == 0.0
         if p[3] != 0.0:
-            sa = _fraction_below(m, ph, p[0] * p[4])
+            dph = p[0] * p[4]
+            sa = _fraction_below(m, ph, dph)
+            sb = _fraction_below(-m, ph, dph) if unipolar else 1.0 - sa
         else:
             sa = 1.0 if m > c else 0.0
-        if p[2] == 0.0:
-            if p[3] != 0.0:
-                sb = _fraction_below(-m, ph, p[0] * p[4])
-            else:
-                sb = 1.0 if -m > c else 0.0
-        else:
-            sb = 1.0 - sa
+            sb = (1.0 if -m > c else 0.0) if unipolar else 1.0 - sa
         y[0] = sa
         y[1] = sb
         y[2] = c

@@ -136,6 +136,7 @@ _INT_OPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: 
             ast.LShift: lambda a, b: a << b if 0 <= b < 64 else None,
             ast.RShift: lambda a, b: a >> b if 0 <= b < 64 else None,
             ast.BitAnd: lambda a, b: a & b, ast.BitOr: lambda a, b: a | b, ast.BitXor: lambda a, b: a ^ b}
+_UNARY_OPS = {ast.USub: lambda a: -a, ast.UAdd: lambda a: +a, ast.Not: lambda a: not a}
 _CMP_OPS = {ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b, ast.Lt: lambda a, b: a < b,
             ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b, ast.GtE: lambda a, b: a >= b}
 
@@ -183,13 +184,9 @@ class _Subst(ast.NodeTransformer):
     def visit_UnaryOp(self, node):
         self.generic_visit(node)
         a = _int(node.operand)
-        if a is not None:
-            if isinstance(node.op, ast.USub):
-                return ast.copy_location(ast.Constant(-a), node)
-            if isinstance(node.op, ast.UAdd):
-                return ast.copy_location(ast.Constant(+a), node)
-            if isinstance(node.op, ast.Not):
-                return ast.copy_location(ast.Constant(not a), node)
+        op = _UNARY_OPS.get(type(node.op))
+        if a is not None and op is not None:
+            return ast.copy_location(ast.Constant(op(a)), node)
         return node
 
     def visit_Compare(self, node):

@@ -92,6 +92,7 @@ from torch import nn
 
 _TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
 CRITIC_FORMS = ("plain", "advantage")
+TARGET_Q_FORMS = ("min", "mean")
 
 
 @dataclass(frozen=True)
@@ -156,7 +157,7 @@ class TD3Config:
     target_q: str = "min"
     """"min": the TD target bootstraps from min(Q1_targ, Q2_targ), TD3's clipped double Q (study,
     authors). "mean": from their mean, a diagnostic that removes the clipped double Q's
-    underestimation (docs/training.md, "Critic convergence"); not TD3."""
+    underestimation (docs/training.md, "Why the fine-tuning failed", point 2); not TD3."""
     policy_delay: int = 2
     """The actor (and, for "policy_update", the targets) update every this many critic updates
     (study and authors: 2)."""
@@ -241,8 +242,8 @@ class TD3Config:
                              + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad))
         if self.critic_form not in CRITIC_FORMS:
             raise ValueError(f"critic_form must be one of {CRITIC_FORMS}, got {self.critic_form!r}")
-        if self.target_q not in ("min", "mean"):
-            raise ValueError(f"target_q must be 'min' or 'mean', got {self.target_q!r}")
+        if self.target_q not in TARGET_Q_FORMS:
+            raise ValueError(f"target_q must be one of {TARGET_Q_FORMS}, got {self.target_q!r}")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")

@@ -378,16 +378,16 @@ class Trainer:
             ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
             tl = time.perf_counter()
             if ok.any():
-                obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
-                nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
-                act = seq[:-1][ok, d:d + m]
                 rew = seq[1:][ok, d + m] * spec.reward_scale
-                term = np.zeros(obs.shape[0])
                 if terminated_at is not None:
-                    term[-1] = 1.0
                     rew[-1] += spec.terminal_reward
                 if cfg.n_step == 1:
-                    self.replay.add_batch(obs, act, rew, nxt, term)
+                    obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
+                    nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
+                    term = np.zeros(obs.shape[0])
+                    if terminated_at is not None:
+                        term[-1] = 1.0
+                    self.replay.add_batch(obs, seq[:-1][ok, d:d + m], rew, nxt, term)
                 reward_sum += float(rew.sum())
                 e = np.abs(seq[1:][ok, 0])
                 err_abs += float(e.sum())
@@ -544,11 +544,11 @@ def n_step_transitions(rows: np.ndarray, start: int, n: int, gamma: float, d: in
     k_rows = rows.shape[0]
     last = k_rows - 1
     stop = k_rows - n if not terminated else last         # starts [start, stop) are complete
-    starts = np.arange(start, max(stop, start))
+    next_start = max(stop, start)
     obs, act, rew, nxt, term = [], [], [], [], []
     valid = rows[:, d + m + 1] > 0.5
     disc = gamma ** np.arange(n)
-    for i in starts:
+    for i in range(start, next_start):
         end = min(i + n, last)
         if not valid[i:end + 1].all():
             continue
@@ -564,9 +564,8 @@ def n_step_transitions(rows: np.ndarray, start: int, n: int, gamma: float, d: in
         term.append(1.0 if cut else 0.0)
     if not obs:
         empty = np.zeros((0, d))
-        return (empty, np.zeros((0, m)), np.zeros(0), empty, np.zeros(0)), int(max(stop, start))
-    return ((np.array(obs), np.array(act), np.array(rew), np.array(nxt), np.array(term)),
-            int(max(stop, start)))
+        return (empty, np.zeros((0, m)), np.zeros(0), empty, np.zeros(0)), next_start
+    return (np.array(obs), np.array(act), np.array(rew), np.array(nxt), np.array(term)), next_start
 
 
 def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:

@@ -4,10 +4,12 @@
 Measured in one run, one after the other on the same machine:
   * the episode with learning: the compiled diagram (switching model, 10 us steps) in explore
     mode, the transitions into the prioritized replay, one TD3 update per agent step (batch 512,
-    64-32 networks, the study's preset), the actor written back after every 10 agent steps;
+    the diagram's training settings: a linear actor, 64-32 critics), the actor written back
+    after every 10 agent steps;
   * the same episode without learning (the environment and the replay alone);
   * the compiled loop alone (``Simulation.advance`` over 10 s);
-  * one TD3 update (median of 300) and PER sampling/updating of 512 from 10^6.
+  * one TD3 update of the study's preset (64-32 actor and critics; median of 300) and PER
+    sampling/updating of 512 from 10^6.
 The episode never terminates here (the training's 500 V termination is switched off) and the
 replay is pre-filled with 512 random transitions, so that every one of the 10,000 steps learns.
 Nothing is asserted; the goals are printed next to the numbers.

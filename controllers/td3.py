@@ -115,6 +115,12 @@ class TD3Config:
     ends in one linear output. Weights Glorot-uniform, biases zero (issue; MathWorks' default
     initialisation of fully connected layers)."""
 
+    actor_hidden: tuple[int, ...] | None = None
+    """Hidden layer widths of the actor alone; None: :attr:`hidden` (the study's, one size for
+    both). ``()`` makes the actor linear, a = tanh(W o + b): the warm start's policy class
+    (``training.init_linear``) with nothing else for the actor update to move (docs/training.md,
+    "A linear actor")."""
+
     critic_form: str = "plain"
     """"plain": each critic is an MLP of concat(s, a) (the study's and the authors' critics).
     "advantage": each critic is an MLP of s alone whose 1 + 2m outputs are V(s), g(s) and h(s),
@@ -220,6 +226,11 @@ class TD3Config:
         object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
         if not hidden or any(h <= 0 for h in hidden):
             raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
+        if self.actor_hidden is not None:
+            actor_hidden = tuple(int(h) for h in self.actor_hidden)
+            object.__setattr__(self, "actor_hidden", actor_hidden)
+            if any(h <= 0 for h in actor_hidden):
+                raise ValueError(f"actor_hidden must be positive widths, got {self.actor_hidden}")
         checks = {
             "actor_lr": self.actor_lr > 0, "critic_lr": self.critic_lr > 0,
             "grad_clip": self.grad_clip is None or self.grad_clip > 0,
@@ -434,10 +445,11 @@ class TD3:
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.np_rng = np.random.default_rng(cfg.seed)
 
-        self.actor = make_actor(self.obs_dim, self.act_dim, cfg.hidden, self.gen).to(self.device)
+        actor_hidden = cfg.hidden if cfg.actor_hidden is None else cfg.actor_hidden
+        self.actor = make_actor(self.obs_dim, self.act_dim, actor_hidden, self.gen).to(self.device)
         self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, self.gen,
                                  cfg.critic_form).to(self.device)
-        self.actor_target = make_actor(self.obs_dim, self.act_dim, cfg.hidden,
+        self.actor_target = make_actor(self.obs_dim, self.act_dim, actor_hidden,
                                        torch.Generator()).to(self.device)
         self.critic_target = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden,
                                         torch.Generator(), cfg.critic_form).to(self.device)
@@ -603,9 +615,11 @@ class TD3:
         if (state["obs_dim"], state["act_dim"]) != (self.obs_dim, self.act_dim):
             raise ValueError(f"checkpoint is for obs_dim/act_dim {state['obs_dim']}/"
                              f"{state['act_dim']}, agent has {self.obs_dim}/{self.act_dim}")
-        if tuple(state["config"]["hidden"]) != self.cfg.hidden:
-            raise ValueError(f"checkpoint hidden {tuple(state['config']['hidden'])} != "
-                             f"{self.cfg.hidden}")
+        for key in ("hidden", "actor_hidden"):
+            saved = state["config"].get(key)
+            saved = None if saved is None else tuple(saved)
+            if saved != getattr(self.cfg, key):
+                raise ValueError(f"checkpoint {key} {saved} != {getattr(self.cfg, key)}")
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])

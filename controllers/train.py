@@ -242,12 +242,14 @@ class Trainer:
             spec.prioritized = bool(prioritized)
         if from_scratch:
             # the study's method: the Glorot start and the preset as it is (the section's config
-            # overrides serve the warm start; only the network sizes are kept)
+            # overrides serve the warm start; only `hidden`, the study's network sizes, is kept:
+            # a linear actor, `actor_hidden: []`, belongs to the warm start too)
             spec.init_linear = None
             spec.config = {k: v for k, v in spec.config.items() if k == "hidden"}
         cfg_over = dict(spec.config)
-        if "hidden" in cfg_over:
-            cfg_over["hidden"] = tuple(cfg_over["hidden"])
+        for key in ("hidden", "actor_hidden"):
+            if cfg_over.get(key) is not None:
+                cfg_over[key] = tuple(cfg_over[key])
         cfg_over.update(td3_overrides or {})
         cfg = TD3Config.preset(spec.preset).with_overrides(cfg_over)
         if seed is not None:
@@ -572,7 +574,8 @@ def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:
     """Set a ReLU actor (Linear, ReLU, ..., Linear, Tanh) to a(o) = tanh(K o) on the normalised
     observation, plus the rest of its Glorot initialisation scaled by ``residual`` (so that every
     unit can still learn). Units 2j and 2j+1 of each hidden layer carry relu(±(K o)_j) and the
-    output takes their difference: relu(x) − relu(−x) = x. Needs hidden widths ≥ 2 × actions."""
+    output takes their difference: relu(x) − relu(−x) = x. Needs hidden widths ≥ 2 × actions.
+    A linear actor (no hidden layer: Linear, Tanh) is set to W = K, b = 0 exactly."""
     import torch
     from torch import nn
     linears = [mod for mod in actor if isinstance(mod, nn.Linear)]
@@ -581,6 +584,10 @@ def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:
         raise ValueError(f"init_linear needs hidden layers of at least {2 * m} units")
     k = torch.as_tensor(k_norm, dtype=linears[0].weight.dtype)
     with torch.no_grad():
+        if len(linears) == 1:
+            linears[0].weight.copy_(k)
+            linears[0].bias.zero_()
+            return
         for index, lin in enumerate(linears):
             lin.weight.mul_(residual)
             lin.bias.zero_()

@@ -43,6 +43,8 @@ parameters:
   udc_ref_v: 3600
   ts_agent_s: 1.0e-3        # the agent acts every 1 ms
   shaped_reward: 1          # 1: the study's shaped reward; 0: the unified one
+  iq_balance_a_a: 0         # q-current references -/+k (i_d - i_d1) that balance the two converters' power
+                            # through the wL coupling (docs/training.md, "The power split"); 0: i_q* = 0, the study's
 blocks:
   cat:    {type: supply.Catenary, params: {times_s: grid_times_s, kv_rms: grid_kv,
                                            dead_start_s: dead_start_s, dead_end_s: dead_end_s}}
@@ -87,7 +89,13 @@ blocks:
   e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
            params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
-  e_iq:   {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
+  # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0)
+  e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_agent_s}
+  id_diff: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
+  id_diff_avg: {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
+                params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
+  id_diff2: {type: routing.Mux, params: {n_inputs: 2}}
+  iq_ref: {type: math.Gain, params: {k: [iq_balance_a_a, -iq_balance_a_a]}, sample_time: ts_ctrl_s}
   extra:  {type: routing.Mux, params: {n_inputs: 3}}
   err:    {type: routing.Mux, params: {n_inputs: 2}}
   # P/e_d, the load current the PI's feed-forward divides out (e_d floored at 1 kV: it is 0 in a neutral section)
@@ -146,9 +154,13 @@ connections:
   - p_sum.y -> p_ramp.u
   - ca.iq -> iq.u1
   - cb.iq -> iq.u2
-  - ca.id -> extra.u1
-  - cb.id -> extra.u2
-  - iq.y -> e_iq.u
+  - ca.id -> [extra.u1, id_diff.u1]
+  - cb.id -> [extra.u2, id_diff.u2]
+  - id_diff.y -> id_diff_avg.u
+  - id_diff_avg.y -> [id_diff2.u1, id_diff2.u2]
+  - id_diff2.y -> iq_ref.u
+  - iq_ref.y -> e_iq.u2
+  - iq.y -> e_iq.u1
   - e_udc.y -> e_run.u1
   - running.y -> e_run.u2
   - e_run.y -> e_avg.u
@@ -186,8 +198,11 @@ training:
   # 10 steps needs ~40 episodes to converge); the exploration is slowly varying (AR(1), 100 ms
   # correlation, std 0.01), without which the critic's action gradient points the wrong way; the
   # actor moves 5000x slower than the study's 1e-3, and the run's checkpoints are validated
-  # (scripts/select_policy.py) because the improvement peaks after a few episodes
-  config: {hidden: [64, 32], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
+  # (scripts/select_policy.py) because the improvement peaks after a few episodes. The actor is
+  # linear, tanh(W o + b), the warm start's policy class (actor_hidden: []; the critics keep the
+  # study's 64-32): the study's 64-32 actor improves for four episodes and then degrades
+  # (docs/training.md, "A linear actor"); --from-scratch restores the study's actor
+  config: {hidden: [64, 32], actor_hidden: [], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
            explore_correlation: 0.99, target_update_every: 1, tau: 0.02, smooth_std: 0.01, smooth_std_decay: 0.0}
   prioritized: true                   # PER (sum tree); false: uniform replay
   per: {alpha: 0.6, beta0: 0.4, eps: 1.0e-6, beta_updates: 500000}   # beta: beta0 -> 1 over this many updates

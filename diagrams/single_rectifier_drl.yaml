@@ -161,8 +161,10 @@ training:
   # 10 steps needs ~40 episodes to converge); the exploration is slowly varying (AR(1), 100 ms
   # correlation, std 0.01), without which the critic's action gradient points the wrong way; the
   # actor moves 5000x slower than the study's 1e-3, and the run's checkpoints are validated
-  # (scripts/select_policy.py) because the improvement peaks after a few episodes
-  config: {hidden: [64, 32], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
+  # (scripts/select_policy.py) because the improvement peaks after a few episodes. The actor is
+  # linear, tanh(W o + b), the warm start's policy class (actor_hidden: []; the critics keep the
+  # study's 64-32; docs/training.md, "A linear actor"); --from-scratch restores the study's actor
+  config: {hidden: [64, 32], actor_hidden: [], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
            explore_correlation: 0.99, target_update_every: 1, tau: 0.02, smooth_std: 0.01, smooth_std_decay: 0.0}
   prioritized: true                   # PER (sum tree); false: uniform replay
   per: {alpha: 0.6, beta0: 0.4, eps: 1.0e-6, beta_updates: 500000}   # beta: beta0 -> 1 over this many updates

@@ -39,6 +39,17 @@ def read_curve(folder: str) -> list[dict[str, float]]:
                 for row in csv.DictReader(fh)]
 
 
+def read_validation(folder: str) -> list[dict[str, float]]:
+    """``validation-all_situation-seed0.csv`` of a run (``scripts/select_policy.py`` with its
+    defaults): one row per checkpoint."""
+    path = os.path.join(folder, "validation-all_situation-seed0.csv")
+    if not os.path.isfile(path):
+        raise SystemExit(f"{path} is missing: run scripts/select_policy.py DIAGRAM {folder} first")
+    with open(path) as fh:
+        return [{"episode": int(r["episode"]), "iae_vs": float(r["iae_vs"]), "peak_v": float(r["peak_v"]),
+                 "lost": r["lost"] == "1"} for r in csv.DictReader(fh)]
+
+
 def convergence(rows: list[dict[str, float]], window: int = 5, tol: float = 0.1) -> tuple[int, float]:
     """First episode (1-based) after which the moving average of the episode reward over
     ``window`` episodes stays within ``tol`` (relative) of its final value, and the wall time
@@ -60,6 +71,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--curves", nargs="*", default=[], metavar="NAME=DIR", help="training runs to plot")
     ap.add_argument("--ablation", nargs="*", default=[], metavar="NAME=DIR", help="ablation runs (equal budgets)")
+    ap.add_argument("--ablation-warm", nargs="*", default=[], metavar="NAME=DIR",
+                    help="ablation runs from the warm start, each validated by scripts/select_policy.py "
+                         "(DIR@N: only the run's first N episodes)")
     ap.add_argument("--bench", help="a file holding the output of benchmarks/bench_training.py, quoted under Speed")
     ap.add_argument("--out", default="docs/results.md")
     args = ap.parse_args()
@@ -124,18 +138,48 @@ def main() -> int:
                          f"mean |e_udc| {rows[-1]['udc_abs_error_mean_v']:.1f} V\n\n![training curve]({dst[5:]})\n")
     if args.ablation:
         parts.append("## Ablation (the study's Table III), equal budgets and seeds\n")
+        parts.append("### From scratch (the study's method)\n")
+        parts.append("`--from-scratch`: the Glorot start and the study's TD3 values, seed 0. An episode ends "
+                     "when |U_dc* − u_dc| passes 500 V.\n")
         parts.append("| variant | episodes | convergence episode | convergence wall time (min) | final episode reward | "
-                     "final mean \\|e_udc\\| (V) | best episode reward |\n|---|---|---|---|---|---|---|")
+                     "final mean \\|e_udc\\| (V) | best episode reward | longest episode (s) | agent steps in all |\n"
+                     "|---|---|---|---|---|---|---|---|---|")
         for item in args.ablation:
             name, _, folder = item.partition("=")
             rows = read_curve(folder)
             ep, wall = convergence(rows)
             parts.append(f"| {name} | {len(rows)} | {ep} | {wall / 60:.1f} | {rows[-1]['reward']:.1f} | "
-                         f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {max(r['reward'] for r in rows):.1f} |")
+                         f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {max(r['reward'] for r in rows):.1f} | "
+                         f"{max(r['sim_time_s'] for r in rows):.2f} | {sum(r['sim_time_s'] for r in rows) / 1e-3:.0f} |")
         parts.append("\nConvergence: the first episode after which the 5-episode moving average of the "
                      "episode reward stays within 10 % of its final value. Rewards of the unified and "
                      "the shaped variants are on different scales (different weights); the mean voltage "
                      "error compares them.\n")
+
+    if args.ablation_warm:
+        parts.append("### The same three variants from the warm start\n")
+        parts.append("The diagram's training settings (warm start, slowly varying exploration), 20 episodes, "
+                     "seed 0; each checkpoint validated deterministically on all_situation, seed 0 "
+                     "(`scripts/select_policy.py DIAGRAM RUN_DIR`, which writes RUN_DIR/validation-all_situation-seed0.csv).\n")
+        parts.append("| variant | episodes | convergence episode | final episode reward | final mean \\|e_udc\\| (V) | "
+                     "validation IAE: warm start (V·s) | best (V·s, episode) | last (V·s) |\n"
+                     "|---|---|---|---|---|---|---|---|")
+        for item in args.ablation_warm:
+            name, _, folder = item.partition("=")
+            folder, _, upto = folder.partition("@")            # DIR@N: the run's first N episodes
+            rows = read_curve(folder)[:int(upto)] if upto else read_curve(folder)
+            ep, _wall = convergence(rows)
+            val = [v for v in read_validation(folder) if v["episode"] <= len(rows)]
+            fine = [v for v in val if v["episode"] > 0 and not v["lost"]]
+            best = min(fine, key=lambda v: v["iae_vs"]) if fine else None
+            init = next((v for v in val if v["episode"] == 0), None)
+            last = max(val, key=lambda v: v["episode"])
+            init_cell = "—" if init is None else f"{init['iae_vs']:.2f}"
+            best_cell = "—" if best is None else f"{best['iae_vs']:.2f} ({best['episode']})"
+            last_cell = "lost" if last["lost"] else f"{last['iae_vs']:.2f}"
+            parts.append(f"| {name} | {len(rows)} | {ep} | {rows[-1]['reward']:.1f} | "
+                         f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {init_cell} | {best_cell} | {last_cell} |")
+        parts.append("")
 
     if args.bench:
         with open(args.bench, encoding="utf-8") as fh:

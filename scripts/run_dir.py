@@ -33,9 +33,16 @@ def simulator_overrides(args: argparse.Namespace) -> dict[str, float]:
 
 
 def load_trainer(args: argparse.Namespace):
-    """The run's Trainer with its checkpoint loaded (networks, replay, counters)."""
+    """The run's Trainer with its checkpoint loaded (networks, replay, counters). The actor's size
+    is the checkpoint's unless --td3 gives one: the runs made before the diagrams' linear actor
+    (``actor_hidden: []``) have the 64-32 one."""
+    import torch
+
     from controllers.train import Trainer, parse_config_overrides
-    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed,
-                      td3_overrides=parse_config_overrides(args.td3))
-    trainer.load_checkpoint(os.path.join(args.run_dir, "checkpoint.pt"))
+    path = os.path.join(args.run_dir, "checkpoint.pt")
+    overrides = parse_config_overrides(args.td3)
+    saved = torch.load(path, weights_only=True)["td3"]["config"].get("actor_hidden")
+    overrides.setdefault("actor_hidden", None if saved is None else tuple(saved))
+    trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed, td3_overrides=overrides)
+    trainer.load_checkpoint(path)
     return trainer

@@ -1,15 +1,17 @@
 #!/usr/bin/env python
-"""Scan the current-loop gain Kc of the dual rectifier's warm start (docs/training.md, "Warm
-start"): for each Kc, the linear policy
+"""Scan the gains of the dual rectifier's warm start (docs/training.md, "Warm start"): for each
+current-loop gain Kc (and voltage-loop gains kp_v, ki_v, by default the PI's), the linear policy
 
     U_dRL = Kc (kp_v e_udc + ki_v int e_udc + P/e_d - (id + id1)/2) + R (id + id1)/2
     U_qRL = -Kc e_iq - Ki int e_iq - w L id          (U_qRL1 likewise)
 
-with the PI's kp_v, ki_v, Ki, w L and the windings' R, embedded in the agent's actor exactly as
+with the PI's Ki, w L and the windings' R, embedded in the agent's actor exactly as
 ``training.init_linear`` is (``controllers.train.embed_linear``), is run on each scenario with
-``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*| and IAE per scenario.
+``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*| and IAE per scenario
+(``--full``: every column of ``blocksim compare``), and the ``init_linear`` rows of each setting.
 
-Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--scenarios ...]
+Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kp-v 0.54 ...]
+[--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM] [--set NAME=VALUE] [--full]
 [--out runs/scan]``.
 """
 from __future__ import annotations
@@ -28,52 +30,67 @@ KP_V_A_V, KI_V_A_VS = 0.54, 8.5          # the PI voltage loop (dual_rectifier_p
 KI_I_V_AS, WL_OHM, R_OHM = 50.0, 1.696, 0.15
 
 
-def gains(kc_v_a: float) -> np.ndarray:
+def gains(kc_v_a: float, kp_v_a_v: float = KP_V_A_V, ki_v_a_vs: float = KI_V_A_VS) -> np.ndarray:
     """The 3 x 9 gain matrix in physical units, columns as the diagram's obs_names."""
     d = (-kc_v_a + R_OHM) / 2
     return np.array([
-        [kc_v_a * KP_V_A_V, 0, 0, kc_v_a * KI_V_A_VS, 0, 0, d, d, kc_v_a],
+        [kc_v_a * kp_v_a_v, 0, 0, kc_v_a * ki_v_a_vs, 0, 0, d, d, kc_v_a],
         [0, -kc_v_a, 0, 0, -KI_I_V_AS, 0, -WL_OHM, 0, 0],
         [0, 0, -kc_v_a, 0, 0, -KI_I_V_AS, 0, -WL_OHM, 0],
     ])
 
 
-def policy_file(kc_v_a: float, path: str) -> None:
-    """Write the warm-start policy for ``kc_v_a`` as the trainer would (same actor, same file)."""
+def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
+    """Write the warm-start policy of the physical gain matrix ``k`` as the trainer would (same
+    actor, same file)."""
     from controllers.policy import from_torch
     from controllers.td3 import TD3, TD3Config
     from controllers.train import embed_linear, training_spec
-    spec = training_spec(DIAGRAM)
-    cfg = TD3Config.preset(spec.preset).with_overrides({"hidden": tuple(spec.config["hidden"])})
+    spec = training_spec(diagram)
+    sizes = {k: tuple(spec.config[k]) for k in ("hidden", "actor_hidden") if spec.config.get(k) is not None}
+    cfg = TD3Config.preset(spec.preset).with_overrides(sizes)
     obs_std = np.asarray(spec.obs_std, float)
     scale = np.asarray(spec.action_scale, float)
     td3 = TD3(len(obs_std), len(scale), cfg)
-    embed_linear(td3.actor, gains(kc_v_a) * obs_std[None, :] / scale[:, None])
+    embed_linear(td3.actor, k * obs_std[None, :] / scale[:, None])
     from_torch(td3.actor, obs_mean=np.asarray(spec.obs_mean, float), obs_std=obs_std, action_scale=scale,
                action_offset=np.asarray(spec.action_offset, float), obs_names=spec.obs_names,
-               action_names=spec.action_names, config={"warm_start_kc_v_a": kc_v_a}).save(path)
+               action_names=spec.action_names, config={"warm_start_gains": k.tolist()}).save(path)
 
 
 def main() -> int:
-    from blocksim.compare import run_compare
+    import itertools
+
+    from blocksim.compare import COLUMNS, run_compare
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--kc", type=float, nargs="+", default=[0.9, 1.2, 1.8, 2.4, 3.0, 4.0, 5.0, 6.0])
     ap.add_argument("--scenarios", nargs="+", default=["stable_flat", "all_situation", "grid_voltage", "extreme_load"])
+    ap.add_argument("--kp-v", type=float, nargs="+", default=[KP_V_A_V], help="voltage-loop kp (A/V)")
+    ap.add_argument("--ki-v", type=float, nargs="+", default=[KI_V_A_VS], help="voltage-loop ki (A/(V s))")
+    ap.add_argument("--diagram", default=DIAGRAM)
+    ap.add_argument("--full", action="store_true", help="every column of blocksim compare, not only peak / IAE")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a diagram or block parameter for every run (as blocksim compare --set)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join(REPO, "runs", "scan"))
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    print("| Kc (V/A) | " + " | ".join(f"{s}: peak (V) / IAE (V·s)" for s in args.scenarios) + " |")
-    print("|---|" + "---|" * len(args.scenarios))
-    for kc in args.kc:
-        path = os.path.join(args.out, f"warm_kc{kc:g}.npz")
-        policy_file(kc, path)
+    import yaml
+    sets = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
+    head = " / ".join(h for _k, h in cols)
+    print("| Kc (V/A) | kp_v (A/V) | ki_v (A/(V s)) | " + " | ".join(f"{s}: {head}" for s in args.scenarios) + " |")
+    print("|---|---|---|" + "---|" * len(args.scenarios))
+    for kc, kp, ki in itertools.product(args.kc, args.kp_v, args.ki_v):
+        tag = f"kc{kc:g}_kp{kp:g}_ki{ki:g}"
+        path = os.path.join(args.out, f"warm_{tag}.npz")
+        policy_file(gains(kc, kp, ki), path, args.diagram)
         cells = []
         for scenario in args.scenarios:
-            row = run_compare([DIAGRAM], scenario, os.path.join(args.out, f"kc{kc:g}"), seed=args.seed,
-                              overrides={"agent.policy": path})[0]
-            cells.append(f"{row['peak_dev_v']:.1f} / {row['iae_vs']:.2f}")
-        print(f"| {kc:g} | " + " | ".join(cells) + " |", flush=True)
+            row = run_compare([args.diagram], scenario, os.path.join(args.out, tag), seed=args.seed,
+                              overrides={**sets, "agent.policy": path})[0]
+            cells.append(" / ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h in cols))
+        print(f"| {kc:g} | {kp:g} | {ki:g} | " + " | ".join(cells) + " |", flush=True)
     return 0
 
 

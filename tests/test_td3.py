@@ -343,6 +343,23 @@ def test_networks_init_float32_glorot_zero_bias():
     assert not torch.equal(TD3(6, 2, TD3Config(seed=1)).actor[0].weight, agent.actor[0].weight)
 
 
+def test_actor_hidden_sizes_the_actor_alone():
+    """TD3Config.actor_hidden: () gives a linear actor tanh(W o + b), the critics keep ``hidden``;
+    a checkpoint of one actor size does not load into another."""
+    from torch import nn
+    linear = TD3(6, 2, TD3Config(actor_hidden=()))
+    assert [type(m) for m in linear.actor] == [nn.Linear, nn.Tanh]
+    assert linear.actor[0].weight.shape == (2, 6)
+    assert [w.shape[1:] for w in linear.critic.weights] == [(8, 64), (64, 32), (32, 1)]
+    obs = torch.randn(4, 6)
+    torch.testing.assert_close(linear.actor(obs), torch.tanh(obs @ linear.actor[0].weight.T))
+    assert TD3Config().actor_hidden is None and len(TD3(6, 2).actor) == 6
+    with pytest.raises(ValueError, match="actor_hidden"):
+        TD3Config(actor_hidden=(0,))
+    with pytest.raises(ValueError, match="actor_hidden"):
+        TD3(6, 2).load_state_dict(linear.state_dict())
+
+
 def test_config_overrides_and_presets():
     cfg = TD3Config.study()
     assert (cfg.actor_lr, cfg.critic_lr, cfg.grad_clip, cfg.weight_decay, cfg.gamma,

@@ -178,6 +178,10 @@ def test_init_linear_starts_the_actor_at_the_given_gains(tmp_path):
     np.testing.assert_allclose(forward(tr.policy(), obs), want, atol=4e-3)
     scratch = Trainer(path, str(tmp_path / "s"), seed=0, episodes=1, from_scratch=True)
     assert np.max(np.abs(forward(scratch.policy(), obs) - want)) > 0.1     # the Glorot start is something else
+    # a linear actor (TD3Config.actor_hidden = ()) is the gains themselves, to float32 rounding
+    linear = Trainer(path, str(tmp_path / "l"), seed=0, episodes=1, td3_overrides={"actor_hidden": []})
+    assert list(linear.policy().layer_sizes) == [4, 2]
+    np.testing.assert_allclose(forward(linear.policy(), obs), want, rtol=1e-6, atol=1e-6)
 
 
 def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():

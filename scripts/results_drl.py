@@ -161,14 +161,13 @@ def main() -> int:
         parts.append("The diagram's training settings (warm start, slowly varying exploration), 20 episodes, "
                      "seed 0; each checkpoint validated deterministically on all_situation, seed 0 "
                      "(`scripts/select_policy.py DIAGRAM RUN_DIR`, which writes RUN_DIR/validation-all_situation-seed0.csv).\n")
-        parts.append("| variant | episodes | convergence episode | final episode reward | final mean \\|e_udc\\| (V) | "
+        parts.append("| variant | episodes | final episode reward | final mean \\|e_udc\\| (V) | "
                      "validation IAE: warm start (V·s) | best (V·s, episode) | last (V·s) |\n"
-                     "|---|---|---|---|---|---|---|---|")
+                     "|---|---|---|---|---|---|---|")
         for item in args.ablation_warm:
             name, _, folder = item.partition("=")
             folder, _, upto = folder.partition("@")            # DIR@N: the run's first N episodes
             rows = read_curve(folder)[:int(upto)] if upto else read_curve(folder)
-            ep, _wall = convergence(rows)
             val = [v for v in read_validation(folder) if v["episode"] <= len(rows)]
             fine = [v for v in val if v["episode"] > 0 and not v["lost"]]
             best = min(fine, key=lambda v: v["iae_vs"]) if fine else None
@@ -177,9 +176,12 @@ def main() -> int:
             init_cell = "—" if init is None else f"{init['iae_vs']:.2f}"
             best_cell = "—" if best is None else f"{best['iae_vs']:.2f} ({best['episode']})"
             last_cell = "lost" if last["lost"] else f"{last['iae_vs']:.2f}"
-            parts.append(f"| {name} | {len(rows)} | {ep} | {rows[-1]['reward']:.1f} | "
+            parts.append(f"| {name} | {len(rows)} | {rows[-1]['reward']:.1f} | "
                          f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {init_cell} | {best_cell} | {last_cell} |")
-        parts.append("")
+        parts.append("\nThe episode rewards start near their final values here, so the convergence criterion "
+                     "above says nothing; the validation IAE after each episode is the measure (the "
+                     "actor moves from episode 9, after the critic's 80,000 updates). The final episode "
+                     "is an exploring one: a lost link there shows in its reward.\n")
 
     if args.bench:
         with open(args.bench, encoding="utf-8") as fh:

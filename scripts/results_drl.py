@@ -39,6 +39,16 @@ def read_curve(folder: str) -> list[dict[str, float]]:
                 for row in csv.DictReader(fh)]
 
 
+def named_runs(items: list[str]):
+    """(name, folder, training-curve rows) of each NAME=DIR argument; DIR@N keeps the run's first
+    N episodes (a prefix of a longer run with the same seed is that shorter run)."""
+    for item in items:
+        name, _, folder = item.partition("=")
+        folder, _, upto = folder.partition("@")
+        rows = read_curve(folder)
+        yield name, folder, rows[:int(upto)] if upto else rows
+
+
 def read_validation(folder: str) -> list[dict[str, float]]:
     """``validation-all_situation-seed0.csv`` of a run (``scripts/select_policy.py`` with its
     defaults): one row per checkpoint."""
@@ -126,9 +136,7 @@ def main() -> int:
 
     if args.curves:
         parts.append("## Training curves\n")
-        for item in args.curves:
-            name, _, folder = item.partition("=")
-            rows = read_curve(folder)
+        for name, folder, rows in named_runs(args.curves):
             dst = f"docs/figures/training-{name}.png"
             shutil.copyfile(os.path.join(folder, "training.png"), os.path.join(REPO, dst))
             wall = sum(r["wall_s"] for r in rows)
@@ -144,9 +152,7 @@ def main() -> int:
         parts.append("| variant | episodes | convergence episode | convergence wall time (min) | final episode reward | "
                      "final mean \\|e_udc\\| (V) | best episode reward | longest episode (s) | agent steps in all |\n"
                      "|---|---|---|---|---|---|---|---|---|")
-        for item in args.ablation:
-            name, _, folder = item.partition("=")
-            rows = read_curve(folder)
+        for name, _folder, rows in named_runs(args.ablation):
             ep, wall = convergence(rows)
             parts.append(f"| {name} | {len(rows)} | {ep} | {wall / 60:.1f} | {rows[-1]['reward']:.1f} | "
                          f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {max(r['reward'] for r in rows):.1f} | "
@@ -164,10 +170,7 @@ def main() -> int:
         parts.append("| variant | episodes | final episode reward | final mean \\|e_udc\\| (V) | "
                      "validation IAE: warm start (V·s) | best (V·s, episode) | last (V·s) |\n"
                      "|---|---|---|---|---|---|---|")
-        for item in args.ablation_warm:
-            name, _, folder = item.partition("=")
-            folder, _, upto = folder.partition("@")            # DIR@N: the run's first N episodes
-            rows = read_curve(folder)[:int(upto)] if upto else read_curve(folder)
+        for name, folder, rows in named_runs(args.ablation_warm):
             val = [v for v in read_validation(folder) if v["episode"] <= len(rows)]
             fine = [v for v in val if v["episode"] > 0 and not v["lost"]]
             best = min(fine, key=lambda v: v["iae_vs"]) if fine else None

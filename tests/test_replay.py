@@ -6,7 +6,7 @@ import pytest
 from scipy import stats
 
 from controllers.replay import (PrioritizedReplay, beta_schedule, find_prefix, sample_stratified,
-                                twin_td_abs)
+                                tree_levels, tree_update, tree_update_batch, twin_td_abs)
 
 ALPHA = 0.6
 EPS = 1e-6
@@ -24,6 +24,60 @@ def filled(capacity: int, n: int, obs_dim: int = 3, act_dim: int = 2, seed: int 
 def expected_probs(td: np.ndarray, alpha: float = ALPHA, eps: float = EPS) -> np.ndarray:
     p = (np.abs(td) + eps) ** alpha
     return p / p.sum()
+
+
+def pairwise_sum(x: np.ndarray) -> np.ndarray:
+    """Sums of the rows of ``x`` (width a power of two) in binary-tree order."""
+    while x.shape[-1] > 1:
+        x = x[..., 0::2] + x[..., 1::2]
+    return x[..., 0]
+
+
+class BinarySumTree:
+    """Independent reference: the classic binary sum tree (node 1 the root, node k's children
+    2k and 2k + 1, leaves padded to a power of two), searched with the classic rule."""
+
+    def __init__(self, leaves: np.ndarray) -> None:
+        cap2 = 1 << max(int(len(leaves) - 1).bit_length(), 0)
+        self.cap2 = cap2
+        self.t = np.zeros(2 * cap2)
+        self.t[cap2:cap2 + len(leaves)] = leaves
+        size = cap2 // 2
+        while size >= 1:
+            self.t[size:2 * size] = self.t[2 * size:4 * size:2] + self.t[2 * size + 1:4 * size:2]
+            size //= 2
+
+    @property
+    def total(self) -> float:
+        return float(self.t[1])
+
+    def find(self, v: float) -> int:
+        node, t = 1, self.t
+        while node < self.cap2:
+            left = 2 * node
+            if t[left] <= 0.0:
+                node = left + 1
+            elif v < t[left] or t[left + 1] <= 0.0:
+                node = left
+            else:
+                v -= t[left]
+                node = left + 1
+        return node - self.cap2
+
+    def sample(self, u: np.ndarray, n_stored: int, beta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        total = self.total
+        seg = total / len(u)
+        leaves = []
+        for j, uj in enumerate(u):
+            v = (float(j) + float(uj)) * seg
+            if v >= total:
+                v = float(np.nextafter(total, 0.0))
+            leaves.append(self.find(v))
+        leaves = np.array(leaves, dtype=np.int64)
+        probs = self.t[self.cap2 + leaves] / total
+        # scalar pow (libm, like the kernels; numpy's vectorised power may differ by an ulp)
+        w = np.array([(n_stored * float(p)) ** (-beta) for p in probs])
+        return leaves, probs, w / w.max()
 
 
 # --- sampling distribution -----------------------------------------------------------------
@@ -69,6 +123,61 @@ def test_find_prefix_matches_searchsorted() -> None:
         assert leaves[got] > 0.0
         # equal except where v sits on a rounding-level boundary
         assert got == ref or abs(cum[min(ref, got)] - v) < 1e-12 * cum[-1]
+
+
+def with_leaves(leaves: np.ndarray) -> PrioritizedReplay:
+    buf = filled(len(leaves), len(leaves))
+    tree_update_batch(buf.sum_tree, buf.max_tree, np.arange(len(leaves)), leaves)
+    return buf
+
+
+@pytest.mark.parametrize("cap", [1, 5, 16, 37, 300, 4097])
+def test_same_leaves_as_binary_tree(cap: int) -> None:
+    """Bit for bit the classic binary tree's results: the total, find_prefix, and the leaves,
+    P(i) and weights of stratified sampling, with zero slots (leading, inner, trailing), ties
+    (equal priorities, values on the cumulative boundaries) and the top-end rounding case."""
+    rng = np.random.default_rng(cap)
+    leaves = rng.exponential(size=cap) ** 3
+    leaves[rng.random(cap) < 0.2] = 0.0
+    leaves[rng.random(cap) < 0.2] = 0.5                  # ties
+    if cap > 3:
+        leaves[[0, 1]] = 0.0                             # leading and trailing empty slots
+        leaves[-2:] = 0.0
+    leaves[cap // 2] = 0.25                              # at least one non-empty slot
+    buf = with_leaves(leaves)
+    ref = BinarySumTree(leaves)
+    assert buf.total == ref.total                        # same float, not only close
+    assert buf.max_leaf == leaves.max()
+    cum = np.cumsum(leaves)
+    values = np.concatenate([rng.random(2000) * ref.total, cum, [0.0, -1.0, ref.total, 2 * ref.total,
+                                                                  np.nextafter(ref.total, 0.0)]])
+    for v in values:
+        got = find_prefix(buf.sum_tree, v)
+        assert got == ref.find(max(v, 0.0))
+        assert leaves[got] > 0.0
+    top = 0                                              # draws that hit the top-end clamp
+    for batch in [1, 2, 3, 10, 64, 512]:
+        for u in (rng.random(batch), np.full(batch, np.nextafter(1.0, 0.0)), np.zeros(batch)):
+            out_leaves, probs, w = np.empty(batch, np.int64), np.empty(batch), np.empty(batch)
+            sample_stratified(buf.sum_tree, u, cap, 0.6, out_leaves, probs, w)
+            r_leaves, r_probs, r_w = ref.sample(u, cap, 0.6)
+            np.testing.assert_array_equal(out_leaves, r_leaves)
+            np.testing.assert_array_equal(probs, r_probs)
+            np.testing.assert_array_equal(w, r_w)
+            assert np.all(leaves[out_leaves] > 0.0)
+            top += sum((float(j) + float(uj)) * (ref.total / batch) >= ref.total for j, uj in enumerate(u))
+    assert top > 0
+
+
+def test_sample_equals_sample_indices_and_gather() -> None:
+    buf = filled(3000, 2500)
+    buf.update_priorities(np.arange(2500), np.random.default_rng(8).exponential(size=2500))
+    idx, w, rows = buf.sample(512, 0.7, np.random.default_rng(3))
+    idx2, w2 = buf.sample_indices(512, 0.7, np.random.default_rng(3))
+    np.testing.assert_array_equal(idx, idx2)
+    np.testing.assert_array_equal(w, w2)
+    np.testing.assert_array_equal(rows.next_obs, buf.next_obs[idx])
+    np.testing.assert_array_equal(rows.action, buf.action[idx])
 
 
 def test_stratified_one_draw_per_segment() -> None:
@@ -125,10 +234,39 @@ def test_total_after_many_random_updates() -> None:
     leaves = buf.leaves()
     assert buf.total == pytest.approx(np.sum(leaves), rel=1e-9)
     assert buf.max_leaf == np.max(leaves)
-    # every internal node equals the sum of its children
-    t = buf.sum_tree
-    k = np.arange(1, buf.cap2)
-    np.testing.assert_allclose(t[k], t[2 * k] + t[2 * k + 1], rtol=1e-12, atol=0)
+    # the 16-ary layout: every internal node is exactly the binary-order sum, and the max, of
+    # its 16 children; the padding slots of a level are 0; the total is bit for bit the root
+    # of a binary sum tree over the leaves
+    t, m = buf.sum_tree, buf.max_tree
+    levels = tree_levels(cap)
+    assert len(t) == levels[-1][0] + levels[-1][1] and len(m) == levels[-1][0]
+    for level, ((off, size), (off_c, size_c)) in enumerate(zip(levels[:-1], levels[1:])):
+        assert off % 16 == 0 and size_c % 16 == 0
+        kids = t[off_c:off_c + size_c].reshape(-1, 16)
+        kids_max = (t if level == len(levels) - 2 else m)[off_c:off_c + size_c].reshape(-1, 16)
+        n = kids.shape[0]
+        np.testing.assert_array_equal(t[off:off + n], pairwise_sum(kids))
+        np.testing.assert_array_equal(m[off:off + n], kids_max.max(axis=1))
+        assert not t[off + n:off + size].any() and not m[off + n:off + size].any()
+    assert buf.total == BinarySumTree(leaves).total
+
+
+def test_batched_update_equals_one_by_one() -> None:
+    """update_priorities (all leaves, then the ancestors level by level) gives the very same
+    arrays as updating leaf by leaf, repeated indices included (the last value wins)."""
+    cap = 5000
+    a, b = filled(cap, cap), filled(cap, cap)
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        idx = rng.integers(0, cap, size=512)
+        idx[100:110] = idx[0]                            # repeats, adjacent and not
+        idx[300] = idx[0]
+        td = rng.exponential(size=512)
+        a.update_priorities(idx, td)
+        for i, d in zip(idx, td):
+            tree_update(b.sum_tree, b.max_tree, int(i), (d + EPS) ** ALPHA)
+        np.testing.assert_array_equal(a.sum_tree, b.sum_tree)
+        np.testing.assert_array_equal(a.max_tree, b.max_tree)
 
 
 def test_ring_buffer_overwrite_keeps_tree_consistent() -> None:

@@ -76,6 +76,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from llvmlite import binding as llvm_binding
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -94,6 +95,9 @@ TREE_BRANCH = 16          # children per node, B (the kernels below are written 
 _LOG_B = 4
 _U = numba.uint64         # unsigned indices: no negative-index wraparound test per load
 _NO_ROWS = np.zeros((0, 0), dtype=np.float64)     # "no rows to prefetch" (sample_stratified)
+# llvm.prefetch is overloaded on the pointer type (suffix .p0) from LLVM 15, when pointers
+# became opaque; the llvmlite of older numba releases (LLVM 14) names it without a suffix
+_PREFETCH_INTRINSIC = "llvm.prefetch.p0" if llvm_binding.llvm_version_info[0] >= 15 else "llvm.prefetch"
 
 
 @intrinsic
@@ -110,7 +114,7 @@ def _prefetch(typingctx, arr, index):
         ptr = builder.bitcast(ptr, ir.IntType(8).as_pointer())
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [ptr.type, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        fn = cgutils.get_or_insert_function(builder.module, fnty, _PREFETCH_INTRINSIC)
         builder.call(fn, [ptr, i32(0), i32(3), i32(1)])     # read, keep in all levels, data
         return context.get_dummy_value()
     return types.void(arr, index), codegen

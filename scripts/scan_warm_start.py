@@ -7,8 +7,9 @@ current-loop gain Kc (and voltage-loop gains kp_v, ki_v, by default the PI's), t
 
 with the PI's Ki, w L and the windings' R, embedded in the agent's actor exactly as
 ``training.init_linear`` is (``controllers.train.embed_linear``), is run on each scenario with
-``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*| and IAE per scenario
-(``--full``: every column of ``blocksim compare``), and the ``init_linear`` rows of each setting.
+``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*|, IAE and the episode's
+return (the sum of the reward, what TD3 maximises) per scenario (``--full``: every column of
+``blocksim compare``).
 
 Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kp-v 0.54 ...]
 [--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM] [--set NAME=VALUE] [--full]
@@ -58,6 +59,16 @@ def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
                action_names=spec.action_names, config={"warm_start_gains": k.tolist()}).save(path)
 
 
+def episode_return(h5_path: str) -> float:
+    """The undiscounted sum of the reward block's r over the agent steps with the pulses
+    released (what TD3 maximises, up to the discount), from a compare log: r is held for 1 ms,
+    so the log's samples are summed and scaled by their step over 1 ms."""
+    import h5py
+    with h5py.File(h5_path, "r") as f:
+        reward, hold, time = (f[name][:].ravel() for name in ("signals/reward/r", "signals/seq/hold", "time"))
+    return float(reward[hold < 0.5].sum() * (time[1] - time[0]) / 1e-3)
+
+
 def main() -> int:
     import itertools
 
@@ -78,6 +89,7 @@ def main() -> int:
     import yaml
     sets = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
+    cols.append(("return", "return"))
     head = " / ".join(h for _k, h in cols)
     print("| Kc (V/A) | kp_v (A/V) | ki_v (A/(V s)) | " + " | ".join(f"{s}: {head}" for s in args.scenarios) + " |")
     print("|---|---|---|" + "---|" * len(args.scenarios))
@@ -89,6 +101,7 @@ def main() -> int:
         for scenario in args.scenarios:
             row = run_compare([args.diagram], scenario, os.path.join(args.out, tag), seed=args.seed,
                               overrides={**sets, "agent.policy": path})[0]
+            row["return"] = episode_return(row["h5"])
             cells.append(" / ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h in cols))
         print(f"| {kc:g} | {kp:g} | {ki:g} | " + " | ".join(cells) + " |", flush=True)
     return 0

@@ -17,7 +17,9 @@ EXIT_DIAGRAM = 2
 EXIT_INTERRUPTED = 130
 
 
-def _overrides(items: Sequence[str] | None) -> dict[str, str]:
+def set_overrides(items: Sequence[str] | None) -> dict[str, str]:
+    """``--set NAME=VALUE`` pairs as ``blocksim.load`` and ``compile`` take them: the values stay
+    text, the diagram's own expressions (a bad pair is a DiagramError naming ``--set``)."""
     from blocksim.errors import DiagramError, Location
     out: dict[str, str] = {}
     for item in items or []:
@@ -30,7 +32,7 @@ def _overrides(items: Sequence[str] | None) -> dict[str, str]:
 
 def _load(path: str, sets: Sequence[str] | None, scenario: str | None = None, seed: int | None = None):
     import blocksim
-    overrides = _overrides(sets)
+    overrides = set_overrides(sets)
     model = blocksim.load(path, overrides, scenario=scenario, seed=seed)
     return model, overrides
 
@@ -90,7 +92,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = args.out or os.path.join("runs", "train-" + os.path.splitext(os.path.basename(args.diagram))[0])
     try:
         trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
-                          td3_overrides=td3, overrides=_overrides(args.set),
+                          td3_overrides=td3, overrides=set_overrides(args.set),
                           prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward,
                           from_scratch=args.from_scratch)
         if args.resume:
@@ -118,7 +120,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from blocksim.compare import format_table, plot_overlay, run_compare
     from blocksim.metrics import MetricsError
     try:
-        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=_overrides(args.set))
+        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set))
     except MetricsError as exc:
         print(f"blocksim compare: error: {exc}", file=sys.stderr)
         return EXIT_MISMATCH

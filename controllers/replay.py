@@ -238,6 +238,17 @@ def _choose_child(t: np.ndarray, p: int, v: float) -> tuple[int, float]:
     return 8 * int(r1) + 4 * int(r2) + 2 * int(r3) + int(r4), v
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _refresh_node(sum_tree: np.ndarray, max_tree: np.ndarray, src: np.ndarray, off_l: int, off_c: int,
+                  n: int) -> None:
+    """Recompute node ``n`` of the level at ``off_l`` from its 16 children at ``off_c``: their
+    binary-order sum, and the max of ``src`` there (the leaves for the lowest internal level, the
+    max tree above it)."""
+    p = off_c + TREE_BRANCH * n
+    sum_tree[off_l + n] = _block_sum(sum_tree, p)
+    max_tree[off_l + n] = _block_max(src, p)
+
+
 @numba.njit(cache=True, nogil=True)
 def _fix_ancestors(sum_tree: np.ndarray, max_tree: np.ndarray, leaves: np.ndarray) -> None:
     """Recompute the sums and maxima of every ancestor of ``leaves`` from their children, one
@@ -262,17 +273,13 @@ def _fix_ancestors(sum_tree: np.ndarray, max_tree: np.ndarray, leaves: np.ndarra
                 nodes[k] >>= _LOG_B
             for n in range(size):
                 if dirty[n]:
-                    p = off_c + TREE_BRANCH * n
-                    sum_tree[off_l + n] = _block_sum(sum_tree, p)
-                    max_tree[off_l + n] = _block_max(src, p)
+                    _refresh_node(sum_tree, max_tree, src, off_l, off_c, n)
         else:
             prev = -1
             for k in range(n_leaves):
                 n = nodes[k]
                 if n != prev:
-                    p = off_c + TREE_BRANCH * n
-                    sum_tree[off_l + n] = _block_sum(sum_tree, p)
-                    max_tree[off_l + n] = _block_max(src, p)
+                    _refresh_node(sum_tree, max_tree, src, off_l, off_c, n)
                     prev = n
                 nodes[k] = n >> _LOG_B
         off_c = off_l
@@ -288,9 +295,7 @@ def tree_update(sum_tree: np.ndarray, max_tree: np.ndarray, leaf: int, value: fl
     for level in range(depth - 1, -1, -1):
         off_l = off_c - _level_size(cap2, depth, level)
         n >>= _LOG_B
-        p = off_c + TREE_BRANCH * n
-        sum_tree[off_l + n] = _block_sum(sum_tree, p)
-        max_tree[off_l + n] = _block_max(sum_tree if level == depth - 1 else max_tree, p)
+        _refresh_node(sum_tree, max_tree, sum_tree if level == depth - 1 else max_tree, off_l, off_c, n)
         off_c = off_l
 
 

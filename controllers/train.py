@@ -246,10 +246,7 @@ class Trainer:
             # a linear actor, `actor_hidden: []`, belongs to the warm start too)
             spec.init_linear = None
             spec.config = {k: v for k, v in spec.config.items() if k == "hidden"}
-        cfg_over = dict(spec.config)
-        for key in ("hidden", "actor_hidden"):
-            if cfg_over.get(key) is not None:
-                cfg_over[key] = tuple(cfg_over[key])
+        cfg_over = dict(spec.config)          # TD3Config makes hidden and actor_hidden tuples
         cfg_over.update(td3_overrides or {})
         cfg = TD3Config.preset(spec.preset).with_overrides(cfg_over)
         if seed is not None:

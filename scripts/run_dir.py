@@ -27,9 +27,10 @@ def add_run_args(ap: argparse.ArgumentParser, simulator: bool = True) -> None:
                         help="diagram parameter override for the simulator (e.g. dt_s=1e-6), repeatable")
 
 
-def simulator_overrides(args: argparse.Namespace) -> dict[str, float]:
-    """The --set pairs as a parameter-override dict."""
-    return {k: float(v) for k, _, v in (item.partition("=") for item in args.set)}
+def simulator_overrides(args: argparse.Namespace) -> dict[str, str]:
+    """The --set pairs as a parameter-override dict (``blocksim``'s own parser: cli.set_overrides)."""
+    from cli import set_overrides
+    return set_overrides(args.set)
 
 
 def load_trainer(args: argparse.Namespace):

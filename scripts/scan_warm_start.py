@@ -48,7 +48,7 @@ def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
     from controllers.td3 import TD3, TD3Config
     from controllers.train import embed_linear, training_spec
     spec = training_spec(diagram)
-    sizes = {k: tuple(spec.config[k]) for k in ("hidden", "actor_hidden") if spec.config.get(k) is not None}
+    sizes = {key: spec.config[key] for key in ("hidden", "actor_hidden") if key in spec.config}
     cfg = TD3Config.preset(spec.preset).with_overrides(sizes)
     obs_std = np.asarray(spec.obs_std, float)
     scale = np.asarray(spec.action_scale, float)
@@ -86,8 +86,8 @@ def main() -> int:
     ap.add_argument("--out", default=os.path.join(REPO, "runs", "scan"))
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    import yaml
-    sets = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    from cli import set_overrides
+    sets = set_overrides(args.set)
     cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
     cols.append(("return", "return"))
     head = " / ".join(h for _k, h in cols)

@@ -27,10 +27,16 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 
-def main() -> int:
-    import yaml
+def episode_of(path: str) -> int:
+    """The episode after which a checkpoint was written (``policy_epNNNN.npz``; 0 for
+    ``policy_init.npz``, the policy before training)."""
+    name = os.path.basename(path)
+    return 0 if name == "policy_init.npz" else int(name[len("policy_ep"):-len(".npz")])
 
+
+def main() -> int:
     import blocksim
+    from cli import set_overrides
     from controllers.agent import agent_views
     from controllers.policy import Policy, pack
 
@@ -48,14 +54,14 @@ def main() -> int:
     args = ap.parse_args()
     files = sorted(glob.glob(os.path.join(args.run_dir, "policy_ep*.npz")))
     if args.upto is not None:
-        files = [f for f in files if int(os.path.basename(f)[len("policy_ep"):-len(".npz")]) <= args.upto]
+        files = [f for f in files if episode_of(f) <= args.upto]
     files = files[::args.every]
     init = os.path.join(args.run_dir, "policy_init.npz")
     if os.path.isfile(init):
         files = [init] + files
     if not files:
         raise SystemExit(f"no policy_ep*.npz in {args.run_dir}")
-    sets = {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.set)}
+    sets = set_overrides(args.set)
     model = blocksim.load(args.diagram, {**sets, f"{args.agent}.policy": os.path.abspath(files[0])},
                           scenario=args.scenario, seed=args.seed)
     sim = model.compile(sets)
@@ -85,9 +91,8 @@ def main() -> int:
         out = csv.writer(fh)
         out.writerow(["policy", "episode", "scenario", "seed", "iae_vs", "peak_v", "lost"])
         for path, iae, peak, lost in results:
-            name = os.path.basename(path)
-            episode = 0 if name == "policy_init.npz" else int(name[len("policy_ep"):-len(".npz")])
-            out.writerow([name, episode, args.scenario, args.seed, f"{iae:.6g}", f"{peak:.6g}", int(lost)])
+            out.writerow([os.path.basename(path), episode_of(path), args.scenario, args.seed, f"{iae:.6g}",
+                          f"{peak:.6g}", int(lost)])
     ok = [r for r in results if not r[3]]
     if not ok:
         raise SystemExit("every policy lost the link")

@@ -77,6 +77,22 @@ def report_metrics(path: str) -> None:
         print(f"{path}: warning: metrics failed: {type(exc).__name__}: {exc}", file=sys.stderr)
 
 
+def _matrix(text: str, flag: str) -> list[list[float]]:
+    """A YAML flow matrix such as ``[[1, 0], [0, 2.5]]`` (rows of equal length); ValueError naming
+    ``flag`` otherwise."""
+    import yaml
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{flag} expects a matrix like [[1, 0], [0, 2.5]], got {text!r} ({exc.problem})") from None
+    ok = (isinstance(value, list) and value and all(isinstance(r, list) and r for r in value)
+          and len({len(r) for r in value}) == 1
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) for r in value for v in r))
+    if not ok:
+        raise ValueError(f"{flag} expects a matrix like [[1, 0], [0, 2.5]] (rows of equal length, numbers), got {text!r}")
+    return [[float(v) for v in r] for r in value]
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     try:
         from controllers.train import Trainer, parse_config_overrides
@@ -89,12 +105,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"blocksim train: error: {exc}", file=sys.stderr)
         return EXIT_DIAGRAM
+    try:
+        init_linear = _matrix(args.init_linear, "--init-linear") if args.init_linear is not None else None
+    except ValueError as exc:
+        print(f"blocksim train: error: {exc}", file=sys.stderr)
+        return EXIT_DIAGRAM
     out = args.out or os.path.join("runs", "train-" + os.path.splitext(os.path.basename(args.diagram))[0])
     try:
         trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
                           td3_overrides=td3, overrides=set_overrides(args.set),
                           prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward,
-                          from_scratch=args.from_scratch)
+                          from_scratch=args.from_scratch, init_linear=init_linear)
         if args.resume:
             trainer.load_checkpoint(args.resume)
     except ValueError as exc:
@@ -271,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from-scratch", action="store_true",
                    help="the study's method: ignore the training section's init_linear and its TD3 overrides "
                         "(the actor starts from its Glorot initialisation, the preset's values hold)")
+    p.add_argument("--init-linear", metavar="MATRIX",
+                   help="warm-start gains in place of the training section's init_linear, one row per action, "
+                        "as a YAML matrix: \"[[2.16, 0, 34], [0, -4, 0]]\"")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p)
     p.set_defaults(func=cmd_train)

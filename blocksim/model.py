@@ -121,8 +121,9 @@ class Model:
 
     def evaluate(self, overrides: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
         """Evaluate every block's parameters (with ``overrides``: ``NAME`` for a diagram parameter,
-        ``path.param`` for a block or subsystem parameter). Returns path -> coerced values."""
-        return _evaluate_blocks(self, overrides or {})
+        ``path.param`` for a block or subsystem parameter; on top of those given to ``load()``, as
+        ``compile`` does). Returns path -> coerced values."""
+        return _evaluate_blocks(self, {**self.overrides, **(overrides or {})})
 
     def structure_hash(self) -> str:
         """SHA-256 of all diagram texts (the top file and every included file)."""

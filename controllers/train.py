@@ -35,7 +35,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -212,7 +212,10 @@ class Trainer:
     def __init__(self, diagram: str, out_dir: str, *, seed: int | None = None, episodes: int | None = None,
                  scenario: str | None = None, td3_overrides: dict[str, Any] | None = None,
                  overrides: dict[str, Any] | None = None, prioritized: bool | None = None,
-                 reward_kind: str | None = None, from_scratch: bool = False) -> None:
+                 reward_kind: str | None = None, from_scratch: bool = False,
+                 init_linear: Sequence[Sequence[float]] | None = None) -> None:
+        """``init_linear`` replaces the training section's warm-start gains (physical units, one
+        row per action); it cannot be combined with ``from_scratch``."""
         import torch
         from .td3 import TD3, TD3Config
 
@@ -246,6 +249,10 @@ class Trainer:
             # a linear actor, `actor_hidden: []`, belongs to the warm start too)
             spec.init_linear = None
             spec.config = {k: v for k, v in spec.config.items() if k == "hidden"}
+        if init_linear is not None:
+            if from_scratch:
+                raise ValueError("init_linear and from_scratch exclude each other: from scratch ignores the warm start")
+            spec.init_linear = [[float(v) for v in row] for row in init_linear]
         cfg_over = dict(spec.config)          # TD3Config makes hidden and actor_hidden tuples
         cfg_over.update(td3_overrides or {})
         cfg = TD3Config.preset(spec.preset).with_overrides(cfg_over)

@@ -43,8 +43,12 @@ parameters:
   udc_ref_v: 3600
   ts_agent_s: 1.0e-3        # the agent acts every 1 ms
   shaped_reward: 1          # 1: the study's shaped reward; 0: the unified one
-  iq_balance_a_a: 0         # q-current references -/+k (i_d - i_d1) that balance the two converters' power
+  iq_balance_a_a: 0.1       # q-current references -/+k (i_d - i_d1) that balance the two converters' power
                             # through the wL coupling (docs/training.md, "The power split"); 0: i_q* = 0, the study's
+  notch_r: 0.9              # pole radius of the 100 Hz notch in the agent's voltage-error observation
+                            # (docs/training.md, "The 100 Hz notch"); 1: no notch
+  notch_w_rad: 2 * pi * 100 * ts_ctrl_s
+  notch_gain: (1 - 2 * notch_r * cos(notch_w_rad) + notch_r * notch_r) / (2 - 2 * cos(notch_w_rad))  # unit DC gain
 blocks:
   cat:    {type: supply.Catenary, params: {times_s: grid_times_s, kv_rms: grid_kv,
                                            dead_start_s: dead_start_s, dead_end_s: dead_end_s}}
@@ -88,6 +92,12 @@ blocks:
   e_run:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
   e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
            params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
+  # the agent observes the average through a 100 Hz notch (the reward sees it without): the 100 Hz
+  # ripple is the single-phase power pulsation, which the d-axis action cannot remove at 1 kHz;
+  # fed back, it only adds a 150 Hz grid-current harmonic and raises the ripple
+  notch:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
+           params: {num: [notch_gain, -2 * notch_gain * cos(notch_w_rad), notch_gain],
+                    den: [1, -2 * notch_r * cos(notch_w_rad), notch_r * notch_r]}}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
   # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0)
   e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_agent_s}
@@ -164,7 +174,8 @@ connections:
   - e_udc.y -> e_run.u1
   - running.y -> e_run.u2
   - e_run.y -> e_avg.u
-  - e_avg.y -> [err.u1, reward.e_udc]
+  - e_avg.y -> [notch.u, reward.e_udc]
+  - notch.y -> err.u1
   - e_iq.y -> [err.u2, reward.e_i]
   - err.y -> agent.error
   - vd_lo.y -> i_ff.u2
@@ -220,16 +231,16 @@ training:
   # warm start (blocksim train --from-scratch ignores it): the actor starts as tanh(K o), K the
   # PI loops' gains in the agent's terms (docs/training.md):
   #   U_dRL = Kc (kp_v e_udc + ki_v int e_udc + P/e_d - (id + id1)/2) + R (id + id1)/2
-  #   U_qRL = -Kc e_iq - Ki int e_iq - w L id   (and U_qRL1 with e_iq1, id1)
-  # kp_v = 0.54 A/V, ki_v = 8.5 A/(V s), Ki = 50 V/(A s), w L = 1.696 ohm: the PI's values; P/e_d
-  # is the load feed-forward current per bridge; R = 0.15 ohm adds the windings' resistive drop,
-  # which the PI's d-axis integrator removes and the agent's proportional d-axis term would not;
-  # Kc = 4 V/A, retuned for the 1 kHz rate (the PI's 1.8 V/A is tuned for 10 kHz; a scan of Kc in
-  # docs/training.md)
+  #   U_qRL = -Kc_q e_iq - Ki_q int e_iq - w L id   (and U_qRL1 with e_iq1, id1)
+  # kp_v = 0.54 A/V, ki_v = 8.5 A/(V s), w L = 1.696 ohm: the PI's values; P/e_d is the load
+  # feed-forward current per bridge; R = 0.15 ohm adds the windings' resistive drop, which the
+  # PI's d-axis integrator removes and the agent's proportional d-axis term would not; Kc = 4 V/A,
+  # Kc_q = 2 V/A and Ki_q = 150 V/(A s), retuned for the 1 kHz rate (the PI's 1.8 V/A and
+  # 50 V/(A s) are tuned for 10 kHz; the scans in docs/training.md, "Warm start")
   init_linear:
     - [2.16, 0, 0, 34, 0, 0, -1.925, -1.925, 4]
-    - [0, -4, 0, 0, -50, 0, -1.696, 0, 0]
-    - [0, 0, -4, 0, 0, -50, 0, -1.696, 0]
+    - [0, -2, 0, 0, -150, 0, -1.696, 0, 0]
+    - [0, 0, -2, 0, 0, -150, 0, -1.696, 0]
 environment:
   observation: [agent.obs]
   action: agent                       # a DRLAgent block (external mode) or an Inport block

@@ -6,12 +6,12 @@ the amplitudes of u_dc − U* at the frequencies where the split shows (100 Hz a
 500 Hz: twice the carrier, which the 90° interleaving cancels only for equal currents).
 
 ``--averaged`` runs the same diagram with the averaged bridge model (``lib/bridge_averaged.yaml``
-in place of ``lib/bridge_switching.yaml``; a temporary copy of the diagram next to it).
-``--notch R`` puts a 100 Hz notch (z² − 2 cos w z + 1) / (z² − 2R cos w z + R²) at 10 kHz, unit DC
-gain, in front of the agent's 1 ms average of the voltage error (the DRL diagram's ``e_avg``).
+in place of ``lib/bridge_switching.yaml``; a temporary copy of the diagram next to it). The
+100 Hz notch in the agent's voltage observation is the diagram's ``notch_r`` (``--set
+notch_r=1``: none), the q-axis balance its ``iq_balance_a_a``.
 
 Run: ``.venv/bin/python scripts/power_split.py [DIAGRAM] [--scenario stable_flat] [--window 1 3]
-[--set NAME=VALUE] [--averaged] [--notch 0.95]``.
+[--set NAME=VALUE] [--averaged]``.
 """
 from __future__ import annotations
 
@@ -27,24 +27,13 @@ DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 FREQS_HZ = (100, 200, 500, 1000)
 
 
-def variant_text(text: str, averaged: bool, notch: float | None) -> str:
-    """The diagram's text with the averaged bridges and/or the notch in front of ``e_avg``."""
-    if averaged:
-        for shift in ("0", "90"):
-            old = f"file: lib/bridge_switching.yaml, params: {{shift_deg: {shift}, dt_s: dt_s}}"
-            if old not in text:
-                raise SystemExit(f"the diagram has no '{old}' to replace")
-            text = text.replace(old, "file: lib/bridge_averaged.yaml, params: {}")
-    if notch is not None:
-        w = 2 * np.pi * 100.0 / 1e4
-        num, den = np.array([1.0, -2 * np.cos(w), 1.0]), np.array([1.0, -2 * notch * np.cos(w), notch ** 2])
-        num *= den.sum() / num.sum()
-        anchor, link = "  e_avg:  {type: discrete.TransferFunction", "  - e_run.y -> e_avg.u\n"
-        if anchor not in text or link not in text:
-            raise SystemExit("the diagram has no e_run -> e_avg voltage average to put the notch in front of")
-        block = (f"  notch:  {{type: discrete.TransferFunction, sample_time: ts_ctrl_s, "
-                 f"params: {{num: {[float(v) for v in num]}, den: {[float(v) for v in den]}}}}}\n")
-        text = text.replace(anchor, block + anchor).replace(link, "  - e_run.y -> notch.u\n  - notch.y -> e_avg.u\n")
+def variant_text(text: str) -> str:
+    """The diagram's text with the averaged bridges in place of the switching ones."""
+    for shift in ("0", "90"):
+        old = f"file: lib/bridge_switching.yaml, params: {{shift_deg: {shift}, dt_s: dt_s}}"
+        if old not in text:
+            raise SystemExit(f"the diagram has no '{old}' to replace")
+        text = text.replace(old, "file: lib/bridge_averaged.yaml, params: {}")
     return text
 
 
@@ -60,13 +49,12 @@ def main() -> int:
     ap.add_argument("--window", type=float, nargs=2, default=[1.0, 3.0], metavar=("T0", "T1"))
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--averaged", action="store_true", help="the averaged bridge model")
-    ap.add_argument("--notch", type=float, metavar="R", help="a 100 Hz notch of pole radius R before e_avg")
     ap.add_argument("--out", default=os.path.join(REPO, "runs", "power_split"))
     args = ap.parse_args()
     path = args.diagram
-    if args.averaged or args.notch is not None:
+    if args.averaged:
         with open(path, encoding="utf-8") as fh:
-            text = variant_text(fh.read(), args.averaged, args.notch)
+            text = variant_text(fh.read())
         path = os.path.join(os.path.dirname(os.path.abspath(args.diagram)), "_power_split_variant.yaml")
         with open(path, "w", encoding="utf-8") as fh:
             fh.write(text)
@@ -83,7 +71,7 @@ def main() -> int:
     spectrum = np.abs(np.fft.rfft(err)) / err.size * 2
     freqs = np.fft.rfftfreq(err.size, t[1] - t[0])
     print(f"{os.path.basename(args.diagram)} on {args.scenario} (seed {args.seed}), {args.window[0]:g}-{args.window[1]:g} s"
-          + (", averaged bridges" if args.averaged else "") + (f", 100 Hz notch R = {args.notch:g}" if args.notch else ""))
+          + (", averaged bridges" if args.averaged else ""))
     print(f"  peak |u_dc - U*| {row['peak_dev_v']:.4g} V, IAE {row['iae_vs']:.4g} V.s (the whole run, as blocksim compare)")
     print("  mean i_d, i_d1 (A): {ca/id:.2f} / {cb/id:.2f};  mean i_q, i_q1 (A): {ca/iq:.2f} / {cb/iq:.2f}".format(**means))
     print("  u_dc - U* amplitude (V): " + ", ".join(f"{f_hz} Hz {spectrum[np.argmin(np.abs(freqs - f_hz))]:.2f}"

@@ -1,19 +1,21 @@
 #!/usr/bin/env python
 """Scan the gains of the dual rectifier's warm start (docs/training.md, "Warm start"): for each
-current-loop gain Kc (and voltage-loop gains kp_v, ki_v, by default the PI's), the linear policy
+d-axis current gain Kc, q-axis gains Kc_q, Ki_q and voltage-loop gains kp_v, ki_v (by default
+the training section's warm start), the linear policy
 
     U_dRL = Kc (kp_v e_udc + ki_v int e_udc + P/e_d - (id + id1)/2) + R (id + id1)/2
-    U_qRL = -Kc e_iq - Ki int e_iq - w L id          (U_qRL1 likewise)
+    U_qRL = -Kc_q e_iq - Ki_q int e_iq - w L id          (U_qRL1 likewise)
 
-with the PI's Ki, w L and the windings' R, embedded in the agent's actor exactly as
+with the PI's w L and the windings' R, embedded in the agent's actor exactly as
 ``training.init_linear`` is (``controllers.train.embed_linear``), is run on each scenario with
 ``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*|, IAE and the episode's
 return (the sum of the reward, what TD3 maximises) per scenario (``--full``: every column of
-``blocksim compare``).
+``blocksim compare``). ``--kc-q kc`` sets Kc_q equal to Kc (the warm start before 2026-12-14b,
+with ``--ki-q 50``, the PI's).
 
-Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kp-v 0.54 ...]
-[--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM] [--set NAME=VALUE] [--full]
-[--out runs/scan]``.
+Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kc-q 2 ...]
+[--ki-q 150 ...] [--kp-v 0.54 ...] [--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM]
+[--set NAME=VALUE] [--full] [--out runs/scan]``.
 """
 from __future__ import annotations
 
@@ -28,16 +30,18 @@ sys.path.insert(0, REPO)
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 
 KP_V_A_V, KI_V_A_VS = 0.54, 8.5          # the PI voltage loop (dual_rectifier_pi.yaml)
-KI_I_V_AS, WL_OHM, R_OHM = 50.0, 1.696, 0.15
+KC_Q_V_A, KI_Q_V_AS = 2.0, 150.0         # the warm start's q-axis gains (the training section)
+WL_OHM, R_OHM = 1.696, 0.15
 
 
-def gains(kc_v_a: float, kp_v_a_v: float = KP_V_A_V, ki_v_a_vs: float = KI_V_A_VS) -> np.ndarray:
+def gains(kc_v_a: float, kp_v_a_v: float = KP_V_A_V, ki_v_a_vs: float = KI_V_A_VS,
+          kc_q_v_a: float = KC_Q_V_A, ki_q_v_as: float = KI_Q_V_AS) -> np.ndarray:
     """The 3 x 9 gain matrix in physical units, columns as the diagram's obs_names."""
     d = (-kc_v_a + R_OHM) / 2
     return np.array([
         [kc_v_a * kp_v_a_v, 0, 0, kc_v_a * ki_v_a_vs, 0, 0, d, d, kc_v_a],
-        [0, -kc_v_a, 0, 0, -KI_I_V_AS, 0, -WL_OHM, 0, 0],
-        [0, 0, -kc_v_a, 0, 0, -KI_I_V_AS, 0, -WL_OHM, 0],
+        [0, -kc_q_v_a, 0, 0, -ki_q_v_as, 0, -WL_OHM, 0, 0],
+        [0, 0, -kc_q_v_a, 0, 0, -ki_q_v_as, 0, -WL_OHM, 0],
     ])
 
 
@@ -76,6 +80,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--kc", type=float, nargs="+", default=[0.9, 1.2, 1.8, 2.4, 3.0, 4.0, 5.0, 6.0])
     ap.add_argument("--scenarios", nargs="+", default=["stable_flat", "all_situation", "grid_voltage", "extreme_load"])
+    ap.add_argument("--kc-q", nargs="+", default=[str(KC_Q_V_A)],
+                    help="q-axis current gain (V/A); 'kc': equal to Kc")
+    ap.add_argument("--ki-q", type=float, nargs="+", default=[KI_Q_V_AS], help="q-axis integral gain (V/(A s))")
     ap.add_argument("--kp-v", type=float, nargs="+", default=[KP_V_A_V], help="voltage-loop kp (A/V)")
     ap.add_argument("--ki-v", type=float, nargs="+", default=[KI_V_A_VS], help="voltage-loop ki (A/(V s))")
     ap.add_argument("--diagram", default=DIAGRAM)
@@ -91,19 +98,27 @@ def main() -> int:
     cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
     cols.append(("return", "return"))
     head = " / ".join(h for _k, h in cols)
-    print("| Kc (V/A) | kp_v (A/V) | ki_v (A/(V s)) | " + " | ".join(f"{s}: {head}" for s in args.scenarios) + " |")
-    print("|---|---|---|" + "---|" * len(args.scenarios))
-    for kc, kp, ki in itertools.product(args.kc, args.kp_v, args.ki_v):
-        tag = f"kc{kc:g}_kp{kp:g}_ki{ki:g}"
+    for text in args.kc_q:
+        if text != "kc":
+            try:
+                float(text)
+            except ValueError:
+                ap.error(f"--kc-q takes numbers or 'kc', got {text!r}")
+    print("| Kc (V/A) | Kc_q (V/A) | Ki_q (V/(A s)) | kp_v (A/V) | ki_v (A/(V s)) | "
+          + " | ".join(f"{s}: {head}" for s in args.scenarios) + " |")
+    print("|---|---|---|---|---|" + "---|" * len(args.scenarios))
+    for kc, kc_q_text, ki_q, kp, ki in itertools.product(args.kc, args.kc_q, args.ki_q, args.kp_v, args.ki_v):
+        kc_q = kc if kc_q_text == "kc" else float(kc_q_text)
+        tag = f"kc{kc:g}_kcq{kc_q:g}_kiq{ki_q:g}_kp{kp:g}_ki{ki:g}"
         path = os.path.join(args.out, f"warm_{tag}.npz")
-        policy_file(gains(kc, kp, ki), path, args.diagram)
+        policy_file(gains(kc, kp, ki, kc_q, ki_q), path, args.diagram)
         cells = []
         for scenario in args.scenarios:
             row = run_compare([args.diagram], scenario, os.path.join(args.out, tag), seed=args.seed,
                               overrides={**sets, "agent.policy": path})[0]
             row["return"] = episode_return(row["h5"])
             cells.append(" / ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h in cols))
-        print(f"| {kc:g} | {kp:g} | {ki:g} | " + " | ".join(cells) + " |", flush=True)
+        print(f"| {kc:g} | {kc_q:g} | {ki_q:g} | {kp:g} | {ki:g} | " + " | ".join(cells) + " |", flush=True)
     return 0
 
 

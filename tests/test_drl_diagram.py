@@ -67,3 +67,32 @@ def test_iq_balance_evens_out_the_two_converters_d_currents():
     dq_a, dq_b = split[0.1][1] - split[0.0][1], split[0.1][2] - split[0.0][2]
     assert dq_a * dq_b < 0 and abs(dq_a + dq_b) < 0.25 * (abs(dq_a) + abs(dq_b))
     assert np.sign(dq_a) == -np.sign(split[0.0][0])      # the converter that carried more gets -i_q
+
+
+def test_notch_takes_the_100_hz_ripple_out_of_the_agents_voltage_observation():
+    """The dual diagram's ``notch`` (docs/training.md, "The 100 Hz notch"): its coefficients, from
+    the diagram's expressions, have a zero at 100 Hz and unit DC gain, and ``notch_r: 1`` makes it
+    the identity; in the closed loop the 100 Hz component of the voltage error the agent observes
+    is a fifth or less of that in the 1 ms average of U* − u_dc (computed here from the log), which
+    the reward sees."""
+    path = os.path.join(ROOT, "diagrams", "dual_rectifier_drl.yaml")
+    for r_pole, identity in ((0.9, False), (1.0, True)):
+        p = blocksim.load(path, {"notch_r": r_pole}).evaluate()["notch"]
+        num, den = np.asarray(p["num"], float), np.asarray(p["den"], float)
+        h = lambda f_hz: np.polyval(num, np.exp(2j * np.pi * f_hz * 1e-4)) / np.polyval(den, np.exp(2j * np.pi * f_hz * 1e-4))
+        assert abs(h(0.0) - 1.0) < 1e-12
+        if identity:
+            np.testing.assert_allclose(num, den, rtol=0, atol=1e-15)
+        else:
+            assert abs(h(100.0)) < 1e-9 and abs(h(20.0)) > 0.9
+    r = shipped_run("dual_rectifier_drl")
+    window = (r.time >= 1.0 - 1e-9) & (r.time < 2.0 - 1e-9)
+    t = r.time[window]
+
+    def amplitude_100hz(x: np.ndarray) -> float:
+        return float(2 * abs(np.mean((x - x.mean()) * np.exp(-2j * np.pi * 100.0 * t))))
+    error = (r["seq.udc_ref_v"] - r["dc.udc"]).ravel()
+    per_ms = int(round(1e-3 / (r.time[1] - r.time[0])))
+    averaged = np.convolve(error, np.ones(per_ms) / per_ms)[:error.size]   # the 1 ms average, causal
+    seen, unfiltered = amplitude_100hz(r["agent.obs"][window, 0]), amplitude_100hz(averaged[window])
+    assert unfiltered > 1.0 and seen < 0.2 * unfiltered      # 0.08 (the rest: 0.9 and 1.1 kHz ripple aliased by the 1 kHz samples)

@@ -157,6 +157,18 @@ def test_subsystem_parameter_changes_propagate(hier_flat):
         flat.set_params({"g.k": 2.5, "tf.den": [0.04, 1.0]})
 
 
+def test_evaluate_applies_the_overrides_given_to_load(hier_flat):
+    """``Model.evaluate`` sees what ``load(path, overrides)`` was given, as ``compile`` does, and
+    its own argument on top (a derived parameter follows: sub/lag.tau = 2 sub.tau)."""
+    _hier, _flat, d = hier_flat
+    model = blocksim.load(str(d / "hier.yaml"), {"K": 4.0, "sub.tau": 0.03})
+    values = model.evaluate()
+    assert values["sub/g"]["k"] == 4.0
+    np.testing.assert_array_equal(values["sub/lag/tf"]["den"], [0.06, 1.0])
+    assert model.evaluate({"K": 5.0})["sub/g"]["k"] == 5.0
+    np.testing.assert_array_equal(model.evaluate({"K": 5.0})["sub/lag/tf"]["den"], [0.06, 1.0])
+
+
 # ----------------------------------------------------------------------------------------------
 # One diagram for batches, snapshots, parameters, seeds and HDF5 logs
 # ----------------------------------------------------------------------------------------------

@@ -182,6 +182,22 @@ def test_init_linear_starts_the_actor_at_the_given_gains(tmp_path):
     linear = Trainer(path, str(tmp_path / "l"), seed=0, episodes=1, td3_overrides={"actor_hidden": []})
     assert list(linear.policy().layer_sizes) == [4, 2]
     np.testing.assert_allclose(forward(linear.policy(), obs), want, rtol=1e-6, atol=1e-6)
+    # the same gains given to the Trainer (blocksim train --init-linear) replace the section's
+    other = [[0.1, 0.2, 0.0, 0.0], [0.0, 0.0, -0.3, 0.0]]
+    given = Trainer(path, str(tmp_path / "g"), seed=0, episodes=1, td3_overrides={"actor_hidden": []},
+                    init_linear=other)
+    want_other = scale * np.tanh((obs / std) @ (np.array(other) * std[None, :] / scale[:, None]).T)
+    np.testing.assert_allclose(forward(given.policy(), obs), want_other, rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match="exclude each other"):
+        Trainer(path, str(tmp_path / "x"), seed=0, episodes=1, from_scratch=True, init_linear=other)
+
+
+def test_init_linear_flag_parses_a_yaml_matrix_or_says_what_it_expects():
+    from cli import _matrix
+    assert _matrix("[[1, 0], [0, 2.5]]", "--init-linear") == [[1.0, 0.0], [0.0, 2.5]]
+    for bad in ("[[1, 2], [3]]", "[[1, 2", "[1, 2]", "[[1, true]]", "[[]]", "7", "[[a, 1]]"):
+        with pytest.raises(ValueError, match="--init-linear expects a matrix"):
+            _matrix(bad, "--init-linear")
 
 
 def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():

@@ -1,0 +1,91 @@
+#!/usr/bin/env python
+"""Which of the agent's inputs its 1 kHz rate costs most (docs/training.md, "What the 1 kHz rate
+costs"): the dual rectifier's policy (by default the warm start of the training section, as
+``scan_warm_start.py`` builds it; ``--policy``: a policy file) run on one scenario with
+``blocksim compare``'s metrics, in five variants of the diagram:
+
+* ``1 kHz``: the diagram as it is (the agent acts every 1 ms);
+* ``10 kHz``: the agent acts every 0.1 ms (``ts_agent_s = 1e-4``), every input sampled at 10 kHz;
+* ``10 kHz, e_udc held``, ``10 kHz, e_iq held``, ``10 kHz, extra held``: the agent at 10 kHz
+  with one group of its inputs (the voltage error after the notch; the two q-current errors; the
+  d currents and P/e_d) passed through a 1 kHz zero-order hold, the rest at 10 kHz.
+
+The variants are temporary copies of the diagram next to it (its relative paths hold), removed
+afterwards. One Markdown table, a row per variant.
+
+Run: ``.venv/bin/python scripts/rate_split.py [--scenario stable_flat] [--policy FILE]
+[--set NAME=VALUE]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
+HOLD = "  hold_1k: {type: discrete.ZeroOrderHold, sample_time: 1.0e-3}\n"
+# the connection each held group replaces, and its replacement through hold_1k
+HELD = {
+    "e_udc held": ("  - notch.y -> err.u1\n", "  - notch.y -> hold_1k.u\n  - hold_1k.y -> err.u1\n"),
+    "e_iq held": ("  - e_iq.y -> [err.u2, reward.e_i]\n",
+                  "  - e_iq.y -> [hold_1k.u, reward.e_i]\n  - hold_1k.y -> err.u2\n"),
+    "extra held": ("  - extra.y -> agent.extra\n", "  - extra.y -> hold_1k.u\n  - hold_1k.y -> agent.extra\n"),
+}
+
+
+def variant_text(text: str, held: str) -> str:
+    """The diagram's text with the group ``held`` (a key of HELD) behind a 1 kHz hold."""
+    old, new = HELD[held]
+    anchor = "  agent:  {type: controllers.DRLAgent"
+    if old not in text or anchor not in text:
+        raise SystemExit(f"the diagram has no '{old.strip()}' (or no agent block) to put the hold into")
+    return text.replace(anchor, HOLD + anchor).replace(old, new)
+
+
+def main() -> int:
+    from blocksim.compare import COLUMNS, run_compare
+    from cli import set_overrides
+    from scan_warm_start import gains, policy_file
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="stable_flat")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--policy", help="policy file (default: the training section's warm start)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--out", default=os.path.join(REPO, "runs", "rate_split"))
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    policy = args.policy
+    if policy is None:
+        policy = os.path.join(args.out, "warm_start.npz")
+        policy_file(gains(4.0), policy, DIAGRAM)
+    sets = {**set_overrides(args.set), "agent.policy": os.path.abspath(policy)}
+    with open(DIAGRAM, encoding="utf-8") as fh:
+        text = fh.read()
+    cols = COLUMNS[1:]
+    print(f"{os.path.basename(DIAGRAM)} on {args.scenario} (seed {args.seed}), policy {os.path.relpath(policy, REPO)}")
+    print("| variant | " + " | ".join(f"{h} ({u})" if u else h for _k, h, u in cols) + " |")
+    print("|---|" + "---|" * len(cols))
+    variants = [("1 kHz", None, {}), ("10 kHz", None, {"ts_agent_s": "1e-4"})]
+    variants += [(f"10 kHz, {held}", held, {"ts_agent_s": "1e-4"}) for held in HELD]
+    for name, held, extra in variants:
+        path = DIAGRAM
+        if held is not None:
+            path = os.path.join(os.path.dirname(DIAGRAM), "_rate_split_variant.yaml")
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(variant_text(text, held))
+        try:
+            row = run_compare([path], args.scenario, os.path.join(args.out, name.replace(" ", "_").replace(",", "")),
+                              seed=args.seed, overrides={**sets, **extra})[0]
+        finally:
+            if path != DIAGRAM:
+                os.remove(path)
+        print(f"| {name} | " + " | ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h, _u in cols) + " |",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

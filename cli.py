@@ -10,7 +10,7 @@ import os
 import signal
 import sys
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 EXIT_MISMATCH = 1
 EXIT_DIAGRAM = 2
@@ -363,19 +363,20 @@ def _on_signal(signum, frame):
         raise KeyboardInterrupt
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``blocksim`` console script."""
+def run_guarded(func: Callable[[], int], label: str = "blocksim") -> int:
+    """``func()`` with the command line's handling of a user's mistakes and interruptions: a
+    DiagramError prints its file:line:col message (exit 2), a SimulationError ``label: error: ...``
+    (exit 1), an interruption a line (exit 130); no traceback. The scripts in ``scripts/`` run
+    their ``main`` through it too."""
     from blocksim.errors import DiagramError, SimulationError
     from blocksim.simulation import Interrupted
-    args = build_parser().parse_args(argv)
-    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        return args.func(args)
+        return func()
     except DiagramError as exc:
         print(exc.format(), file=sys.stderr)
         return EXIT_DIAGRAM
     except SimulationError as exc:
-        print(f"{getattr(args, 'diagram', '')}: error: {exc}", file=sys.stderr)
+        print(f"{label}: error: {exc}", file=sys.stderr)
         return EXIT_MISMATCH
     except Interrupted as exc:
         where = f"; {exc.path} holds {exc.rows} samples up to the interruption" if exc.path else ""
@@ -384,6 +385,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("blocksim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``blocksim`` console script."""
+    args = build_parser().parse_args(argv)
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        return run_guarded(lambda: args.func(args), getattr(args, "diagram", "") or "blocksim")
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)

@@ -88,4 +88,5 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from cli import run_guarded
+    sys.exit(run_guarded(main, os.path.basename(__file__)))

@@ -248,3 +248,18 @@ def test_interrupted_run_keeps_a_readable_log(tmp_path, signum):
         time_ = fh["time"][()]
     np.testing.assert_allclose(np.diff(time_), 1e-3, rtol=1e-9)     # every 1000th step of 1 us
     assert time_[-1] <= t_stop
+
+
+@pytest.mark.parametrize("script, args, message", [
+    ("power_split.py", ["--set", "bar"], "--set expects NAME=VALUE, got 'bar'"),
+    ("scan_warm_start.py", ["--kc", "4", "--scenarios", "stable_flat", "--set", "notch_r=abc"],
+     "parameter 'notch_r': unknown name 'abc'"),
+])
+def test_scripts_report_a_bad_set_without_a_traceback(tmp_path, script, args, message):
+    """The scripts in scripts/ run their main through cli.run_guarded: a user's mistake is a
+    message and exit 2, as in ``blocksim`` itself."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args, "--out", str(tmp_path)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr

@@ -232,13 +232,14 @@ training:
   # PI loops' gains in the agent's terms (docs/training.md):
   #   U_dRL = Kc (kp_v e_udc + ki_v int e_udc + P/e_d - (id + id1)/2) + R (id + id1)/2
   #   U_qRL = -Kc_q e_iq - Ki_q int e_iq - w L id   (and U_qRL1 with e_iq1, id1)
-  # kp_v = 0.54 A/V, ki_v = 8.5 A/(V s), w L = 1.696 ohm: the PI's values; P/e_d is the load
-  # feed-forward current per bridge; R = 0.15 ohm adds the windings' resistive drop, which the
-  # PI's d-axis integrator removes and the agent's proportional d-axis term would not; Kc = 4 V/A,
+  # ki_v = 8.5 A/(V s) and w L = 1.696 ohm are the PI's values, kp_v = 0.6 A/V (the PI's 0.54
+  # gives a larger start-up overshoot here; docs/training.md); P/e_d is the load feed-forward
+  # current per bridge; R = 0.15 ohm adds the windings' resistive drop, which the PI's d-axis
+  # integrator removes and the agent's proportional d-axis term would not; Kc = 4 V/A,
   # Kc_q = 2 V/A and Ki_q = 150 V/(A s), retuned for the 1 kHz rate (the PI's 1.8 V/A and
   # 50 V/(A s) are tuned for 10 kHz; the scans in docs/training.md, "Warm start")
   init_linear:
-    - [2.16, 0, 0, 34, 0, 0, -1.925, -1.925, 4]
+    - [2.4, 0, 0, 34, 0, 0, -1.925, -1.925, 4]
     - [0, -2, 0, 0, -150, 0, -1.696, 0, 0]
     - [0, 0, -2, 0, 0, -150, 0, -1.696, 0]
 environment:

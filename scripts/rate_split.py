@@ -8,10 +8,14 @@ costs"): the dual rectifier's policy (by default the warm start of the training 
 * ``10 kHz``: the agent acts every 0.1 ms (``ts_agent_s = 1e-4``), every input sampled at 10 kHz;
 * ``10 kHz, e_udc held``, ``10 kHz, e_iq held``, ``10 kHz, extra held``: the agent at 10 kHz
   with one group of its inputs (the voltage error after the notch; the two q-current errors; the
-  d currents and P/e_d) passed through a 1 kHz zero-order hold, the rest at 10 kHz.
+  d currents and P/e_d) passed through a 1 kHz zero-order hold, the rest at 10 kHz;
+
+and the 10 kHz PI (``dual_rectifier_pi.yaml``) for reference.
 
 The variants are temporary copies of the diagram next to it (its relative paths hold), removed
-afterwards. One Markdown table, a row per variant.
+afterwards. One Markdown table, a row per variant: ``blocksim compare``'s columns, then the
+amplitudes of the first converter's i_q at 100 and 200 Hz over 1–3 s (where the q loop's rate
+shows).
 
 Run: ``.venv/bin/python scripts/rate_split.py [--scenario stable_flat] [--policy FILE]
 [--set NAME=VALUE]``.
@@ -26,6 +30,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
+PI_DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_pi.yaml")
 HOLD = "  hold_1k: {type: discrete.ZeroOrderHold, sample_time: 1.0e-3}\n"
 # the connection each held group replaces, and its replacement through hold_1k
 HELD = {
@@ -45,6 +50,19 @@ def variant_text(text: str, held: str) -> str:
     return text.replace(anchor, HOLD + anchor).replace(old, new)
 
 
+def iq_amplitudes(h5_path: str, window_s: tuple[float, float] = (1.0, 3.0),
+                  freqs_hz: tuple[float, ...] = (100.0, 200.0)) -> list[float]:
+    """Amplitudes of ``ca.iq`` at ``freqs_hz`` over ``window_s`` of a compare log (a whole number
+    of 100 Hz periods, so each is one DFT bin)."""
+    import h5py
+    import numpy as np
+    with h5py.File(h5_path, "r") as f:
+        t, iq = f["time"][:], f["signals/ca/iq"][:].ravel()
+    keep = (t >= window_s[0] - 1e-9) & (t < window_s[1] - 1e-9)
+    t, iq = t[keep], iq[keep]
+    return [float(2 * abs(np.mean((iq - iq.mean()) * np.exp(-2j * np.pi * f_hz * t)))) for f_hz in freqs_hz]
+
+
 def main() -> int:
     from blocksim.compare import COLUMNS, run_compare
     from cli import set_overrides
@@ -62,12 +80,20 @@ def main() -> int:
         policy = os.path.join(args.out, "warm_start.npz")
         policy_file(gains(4.0), policy, DIAGRAM)
     sets = {**set_overrides(args.set), "agent.policy": os.path.abspath(policy)}
+    import blocksim
+    blocksim.load(DIAGRAM, sets).evaluate()          # a bad --set fails here, before the table starts
     with open(DIAGRAM, encoding="utf-8") as fh:
         text = fh.read()
     cols = COLUMNS[1:]
+    iq_heads = ["i_q 100 Hz (A)", "i_q 200 Hz (A)"]
+
+    def print_row(name: str, row: dict) -> None:
+        amps = iq_amplitudes(row["h5"])
+        print(f"| {name} | " + " | ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h, _u in cols)
+              + " | " + " | ".join(f"{a:.2f}" for a in amps) + " |", flush=True)
     print(f"{os.path.basename(DIAGRAM)} on {args.scenario} (seed {args.seed}), policy {os.path.relpath(policy, REPO)}")
-    print("| variant | " + " | ".join(f"{h} ({u})" if u else h for _k, h, u in cols) + " |")
-    print("|---|" + "---|" * len(cols))
+    print("| variant | " + " | ".join(f"{h} ({u})" if u else h for _k, h, u in cols) + " | " + " | ".join(iq_heads) + " |")
+    print("|---|" + "---|" * (len(cols) + len(iq_heads)))
     variants = [("1 kHz", None, {}), ("10 kHz", None, {"ts_agent_s": "1e-4"})]
     variants += [(f"10 kHz, {held}", held, {"ts_agent_s": "1e-4"}) for held in HELD]
     for name, held, extra in variants:
@@ -82,8 +108,9 @@ def main() -> int:
         finally:
             if path != DIAGRAM:
                 os.remove(path)
-        print(f"| {name} | " + " | ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h, _u in cols) + " |",
-              flush=True)
+        print_row(name, row)
+    pi = run_compare([PI_DIAGRAM], args.scenario, os.path.join(args.out, "pi"), seed=args.seed, overrides={})[0]
+    print_row("PI (10 kHz)", pi)
     return 0
 
 

@@ -165,11 +165,12 @@ def main() -> int:
     if args.ablation_warm:
         parts.append("### The same three variants from the warm start\n")
         parts.append("The diagram's training settings (warm start, slowly varying exploration), 20 episodes, "
-                     "seed 0; each checkpoint validated deterministically on all_situation, seed 0 "
+                     "the run's seed in its column (its first episode's scenario seed); each checkpoint "
+                     "validated deterministically on all_situation, seed 0 "
                      "(`scripts/select_policy.py DIAGRAM RUN_DIR`, which writes RUN_DIR/validation-all_situation-seed0.csv).\n")
-        parts.append("| variant | episodes | final episode reward | final mean \\|e_udc\\| (V) | "
+        parts.append("| variant | seed | episodes | final episode reward | final mean \\|e_udc\\| (V) | "
                      "validation IAE: warm start (V·s) | best (V·s, episode) | last (V·s) |\n"
-                     "|---|---|---|---|---|---|---|")
+                     "|---|---|---|---|---|---|---|---|")
         for name, folder, rows in named_runs(args.ablation_warm):
             val = [v for v in read_validation(folder) if v["episode"] <= len(rows)]
             fine = [v for v in val if v["episode"] > 0 and not v["lost"]]
@@ -179,7 +180,7 @@ def main() -> int:
             init_cell = "—" if init is None else f"{init['iae_vs']:.2f}"
             best_cell = "—" if best is None else f"{best['iae_vs']:.2f} ({best['episode']})"
             last_cell = "lost" if last["lost"] else f"{last['iae_vs']:.2f}"
-            parts.append(f"| {name} | {len(rows)} | {rows[-1]['reward']:.1f} | "
+            parts.append(f"| {name} | {rows[0]['seed']:.0f} | {len(rows)} | {rows[-1]['reward']:.1f} | "
                          f"{rows[-1]['udc_abs_error_mean_v']:.1f} | {init_cell} | {best_cell} | {last_cell} |")
         parts.append("\nThe episode rewards start near their final values here, so the convergence criterion "
                      "above says nothing; the validation IAE after each episode is the measure (the "

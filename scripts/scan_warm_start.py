@@ -11,7 +11,7 @@ with the PI's w L and the windings' R, embedded in the agent's actor exactly as
 ``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*|, IAE and the episode's
 return (the sum of the reward, what TD3 maximises) per scenario (``--full``: every column of
 ``blocksim compare``). ``--kc-q kc`` sets Kc_q equal to Kc (the warm start before 2026-12-14b,
-with ``--ki-q 50``, the PI's).
+with ``--ki-q 50``, the PI's, and ``--kp-v 0.54``, the PI's too).
 
 Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kc-q 2 ...]
 [--ki-q 150 ...] [--kp-v 0.54 ...] [--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM]
@@ -29,7 +29,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 
-KP_V_A_V, KI_V_A_VS = 0.54, 8.5          # the PI voltage loop (dual_rectifier_pi.yaml)
+KP_V_A_V, KI_V_A_VS = 0.6, 8.5           # the training section's (ki_v the PI's 8.5; its kp_v is 0.54)
 KC_Q_V_A, KI_Q_V_AS = 2.0, 150.0         # the warm start's q-axis gains (the training section)
 WL_OHM, R_OHM = 1.696, 0.15
 

@@ -102,10 +102,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         return EXIT_DIAGRAM
     try:
         td3 = parse_config_overrides(args.td3 or [])
-    except ValueError as exc:
-        print(f"blocksim train: error: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
-    try:
         init_linear = _matrix(args.init_linear, "--init-linear") if args.init_linear is not None else None
     except ValueError as exc:
         print(f"blocksim train: error: {exc}", file=sys.stderr)

@@ -45,6 +45,8 @@ parameters:
   shaped_reward: 1          # 1: the study's shaped reward; 0: the unified one
   iq_balance_a_a: 0.1       # q-current references -/+k (i_d - i_d1) that balance the two converters' power
                             # through the wL coupling (docs/training.md, "The power split"); 0: i_q* = 0, the study's
+  avg_1ms_num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]   # a 1 ms moving average at ts_ctrl_s (10 taps)
+  avg_1ms_den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]
   notch_r: 0.9              # pole radius of the 100 Hz notch in the agent's voltage-error observation
                             # (docs/training.md, "The 100 Hz notch"); 1: no notch
   notch_w_rad: 2 * pi * 100 * ts_ctrl_s
@@ -90,8 +92,7 @@ blocks:
   e_udc:  {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
   running: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
   e_run:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
-  e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
-           params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
+  e_avg:  {type: discrete.TransferFunction, sample_time: ts_ctrl_s, params: {num: avg_1ms_num, den: avg_1ms_den}}
   # the agent observes the average through a 100 Hz notch (the reward sees it without): the 100 Hz
   # ripple is the single-phase power pulsation, which the d-axis action cannot remove at 1 kHz;
   # fed back, it only adds a 150 Hz grid-current harmonic and raises the ripple
@@ -102,8 +103,7 @@ blocks:
   # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0)
   e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_agent_s}
   id_diff: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
-  id_diff_avg: {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
-                params: {num: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], den: [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]}}
+  id_diff_avg: {type: discrete.TransferFunction, sample_time: ts_ctrl_s, params: {num: avg_1ms_num, den: avg_1ms_den}}
   id_diff2: {type: routing.Mux, params: {n_inputs: 2}}
   iq_ref: {type: math.Gain, params: {k: [iq_balance_a_a, -iq_balance_a_a]}, sample_time: ts_ctrl_s}
   extra:  {type: routing.Mux, params: {n_inputs: 3}}

@@ -23,6 +23,7 @@ import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 FREQS_HZ = (100, 200, 500, 1000)
 
@@ -42,6 +43,7 @@ def main() -> int:
 
     from blocksim.compare import run_compare
     from cli import set_overrides
+    from run_dir import diagram_variant
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("diagram", nargs="?", default=DIAGRAM)
     ap.add_argument("--scenario", default="stable_flat")
@@ -51,18 +53,12 @@ def main() -> int:
     ap.add_argument("--averaged", action="store_true", help="the averaged bridge model")
     ap.add_argument("--out", default=os.path.join(REPO, "runs", "power_split"))
     args = ap.parse_args()
-    path = args.diagram
+    text = None
     if args.averaged:
-        with open(path, encoding="utf-8") as fh:
+        with open(args.diagram, encoding="utf-8") as fh:
             text = variant_text(fh.read())
-        path = os.path.join(os.path.dirname(os.path.abspath(args.diagram)), "_power_split_variant.yaml")
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    try:
+    with diagram_variant(args.diagram, text, "_power_split_variant.yaml") as path:
         row = run_compare([path], args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set))[0]
-    finally:
-        if path != args.diagram:
-            os.remove(path)
     with h5py.File(row["h5"], "r") as f:
         t = f["time"][:]
         keep = (t >= args.window[0]) & (t < args.window[1])

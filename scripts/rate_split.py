@@ -66,6 +66,7 @@ def iq_amplitudes(h5_path: str, window_s: tuple[float, float] = (1.0, 3.0),
 def main() -> int:
     from blocksim.compare import COLUMNS, run_compare
     from cli import set_overrides
+    from run_dir import diagram_variant
     from scan_warm_start import gains, policy_file
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="stable_flat")
@@ -97,17 +98,10 @@ def main() -> int:
     variants = [("1 kHz", None, {}), ("10 kHz", None, {"ts_agent_s": "1e-4"})]
     variants += [(f"10 kHz, {held}", held, {"ts_agent_s": "1e-4"}) for held in HELD]
     for name, held, extra in variants:
-        path = DIAGRAM
-        if held is not None:
-            path = os.path.join(os.path.dirname(DIAGRAM), "_rate_split_variant.yaml")
-            with open(path, "w", encoding="utf-8") as fh:
-                fh.write(variant_text(text, held))
-        try:
+        with diagram_variant(DIAGRAM, None if held is None else variant_text(text, held),
+                             "_rate_split_variant.yaml") as path:
             row = run_compare([path], args.scenario, os.path.join(args.out, name.replace(" ", "_").replace(",", "")),
                               seed=args.seed, overrides={**sets, **extra})[0]
-        finally:
-            if path != DIAGRAM:
-                os.remove(path)
         print_row(name, row)
     pi = run_compare([PI_DIAGRAM], args.scenario, os.path.join(args.out, "pi"), seed=args.seed, overrides={})[0]
     print_row("PI (10 kHz)", pi)

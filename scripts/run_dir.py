@@ -1,13 +1,16 @@
 """What the diagnostic scripts share: the arguments that name a training run and the simulator's
-overrides, and loading the run's trainer from its checkpoint.
+overrides, loading the run's trainer from its checkpoint, and temporary variants of a diagram.
 
-Used by ``critic_gradient_check.py``, ``actor_step_check.py`` and ``td_target_slope.py``.
+Used by ``critic_gradient_check.py``, ``actor_step_check.py`` and ``td_target_slope.py``
+(``diagram_variant``: ``power_split.py`` and ``rate_split.py``).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+from typing import Iterator
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if REPO not in sys.path:
@@ -47,3 +50,20 @@ def load_trainer(args: argparse.Namespace):
     trainer = Trainer(args.diagram, os.path.join(args.run_dir, "check"), seed=args.seed, td3_overrides=overrides)
     trainer.load_checkpoint(path)
     return trainer
+
+
+@contextlib.contextmanager
+def diagram_variant(diagram: str, text: str | None, name: str) -> Iterator[str]:
+    """The path of a temporary copy of ``diagram`` holding ``text``, written next to it as
+    ``name`` (so that its relative paths hold) and removed afterwards; ``text`` None: the
+    diagram itself."""
+    if text is None:
+        yield diagram
+        return
+    path = os.path.join(os.path.dirname(os.path.abspath(diagram)), name)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    try:
+        yield path
+    finally:
+        os.remove(path)

@@ -64,7 +64,7 @@ def main() -> int:
     sets = set_overrides(args.set)
     model = blocksim.load(args.diagram, {**sets, f"{args.agent}.policy": os.path.abspath(files[0])},
                           scenario=args.scenario, seed=args.seed)
-    sim = model.compile(sets)
+    sim = model.compile()                             # with the overrides given to load()
     p_pol = agent_views(sim, args.agent)["policy"]
     udc, ref, hold = (sim._signal_slice(s) for s in ("dc.udc", "seq.udc_ref_v", "seq.hold"))
     n_steps = int(round(sim.stop_time / sim.dt))

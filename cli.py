@@ -133,16 +133,33 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _band(text: str) -> float:
+    """argparse type of ``--band``: a fraction of U*, 0 < band < 1."""
+    from blocksim.metrics import MetricsError, check_band
+    try:
+        return check_band(text)
+    except MetricsError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_band(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--band", type=_band, metavar="FRACTION",
+                   help="settling band as a fraction of U* (0.01: +-1 %%) in place of the diagram's metrics "
+                        "band (default 0.02)")
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from blocksim.compare import format_table, plot_overlay, run_compare
     from blocksim.metrics import MetricsError
     try:
-        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set))
+        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set),
+                           band=args.band)
     except MetricsError as exc:
         print(f"blocksim compare: error: {exc}", file=sys.stderr)
         return EXIT_MISMATCH
     scen = rows[0]["scenario"] if rows else ""
-    print(f"scenario: {scen}" + (f", seed {args.seed}" if args.seed is not None else ""))
+    print(f"scenario: {scen}" + (f", seed {args.seed}" if args.seed is not None else "")
+          + (f", settling band +-{args.band * 100:g} %" if args.band is not None else ""))
     print(format_table(rows, markdown=args.markdown))
     png = args.output or os.path.join(args.out, f"compare-{scen}.png")
     plot_overlay(rows, png, title=f"scenario {scen}")
@@ -157,7 +174,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         print(f"{args.h5}: error: no such file", file=sys.stderr)
         return EXIT_DIAGRAM
     try:
-        rows = compute(args.h5, segments=args.segments)
+        rows = compute(args.h5, segments=args.segments, band=args.band)
     except MetricsError as exc:
         print(f"{args.h5}: error: {exc}", file=sys.stderr)
         return EXIT_DIAGRAM
@@ -301,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="PNG path (default OUT/compare-SCENARIO.png)")
     p.add_argument("--seed", type=int, help="seed of the scenario's random draws (default: its own)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    add_band(p)
     add_set(p)
     p.set_defaults(func=cmd_compare)
 
@@ -331,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--segments", action="store_true",
                    help="one column per segment of the scenario, then the whole run (default: the whole run)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
+    add_band(p)
     p.set_defaults(func=cmd_metrics)
 
     p = sub.add_parser("graph", help="draw the diagram (rates coloured) to SVG, PNG or DOT")

@@ -52,9 +52,11 @@ def _optional(h5_path: str, name: str) -> np.ndarray | None:
         return None
 
 
-def summarize(h5_path: str, reference: str = REFERENCE_SIGNAL, hold: str = HOLD_SIGNAL) -> dict[str, Any]:
-    """The comparison row of one log (see the module docstring)."""
-    rows = compute(h5_path, segments=True)
+def summarize(h5_path: str, reference: str = REFERENCE_SIGNAL, hold: str = HOLD_SIGNAL,
+              band: float | None = None) -> dict[str, Any]:
+    """The comparison row of one log (see the module docstring); ``band``: the settling band in
+    place of the log's (``metrics.compute``)."""
+    rows = compute(h5_path, segments=True, band=band)
     segs = rows[:-1] if len(rows) > 1 else rows
     sig, sett, pp = [], [], []
     for r in segs:
@@ -150,9 +152,14 @@ def plot_overlay(rows: Sequence[dict[str, Any]], path: str, title: str = "") -> 
 
 
 def run_compare(diagrams: Sequence[str], scenario: str | None, out_dir: str, seed: int | None = None,
-                overrides: dict[str, Any] | None = None, progress: bool = False) -> list[dict[str, Any]]:
-    """Run every diagram on ``scenario`` and summarise each (logs in ``out_dir``)."""
+                overrides: dict[str, Any] | None = None, progress: bool = False,
+                band: float | None = None) -> list[dict[str, Any]]:
+    """Run every diagram on ``scenario`` and summarise each (logs in ``out_dir``); ``band``: the
+    settling band in place of each diagram's ``metrics`` one."""
     import blocksim
+    from .metrics import check_band
+    if band is not None:
+        band = check_band(band)                  # before the runs, not after them
     os.makedirs(out_dir, exist_ok=True)
     rows = []
     for path in diagrams:
@@ -161,7 +168,7 @@ def run_compare(diagrams: Sequence[str], scenario: str | None, out_dir: str, see
         scen = model.scenario["name"] if model.scenario else "default"
         h5 = os.path.join(out_dir, f"{model.name}-{scen}.h5")
         sim.run(log=h5, seed=seed, progress=progress)
-        row = summarize(h5)
+        row = summarize(h5, band=band)
         row["diagram"] = model.name
         row["scenario"] = scen
         rows.append(row)

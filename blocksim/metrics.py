@@ -24,7 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["MetricsError", "overshoot", "settling_time", "moving_average", "fluctuation", "thd", "power_factor",
+__all__ = ["MetricsError", "check_band", "overshoot", "settling_time", "moving_average", "fluctuation", "thd", "power_factor",
            "load_spec", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute", "format_table",
            "to_jsonable", "DEFAULTS"]
 
@@ -306,6 +306,17 @@ def _signal_list(value: Any, key: str) -> list[str]:
     return list(value)
 
 
+def check_band(band: float) -> float:
+    """``band`` as a float, or :class:`MetricsError` unless 0 < band < 1 (a fraction of U*)."""
+    try:
+        value = float(band)
+    except (TypeError, ValueError):
+        raise MetricsError(f"the settling band must be a number, got {band!r}") from None
+    if not 0.0 < value < 1.0:
+        raise MetricsError(f"the settling band is a fraction of U*: 0 < band < 1, got {band!r}")
+    return value
+
+
 def load_spec(h5_path: str, attr: Any = None) -> dict[str, Any]:
     """Read and check the ``metrics`` root attribute of ``h5_path`` (or parse ``attr`` when given).
 
@@ -519,8 +530,11 @@ def _evaluate(time: np.ndarray, sig: dict[str, np.ndarray], spec: dict[str, Any]
     return row
 
 
-def compute(h5_path: str, segments: bool = True) -> list[dict[str, Any]]:
+def compute(h5_path: str, segments: bool = True, band: float | None = None) -> list[dict[str, Any]]:
     """Evaluate the metrics the log's ``metrics`` attribute asks for.
+
+    ``band`` (a fraction of U*, 0 < band < 1) replaces the attribute's settling band, as
+    ``blocksim metrics --band`` does; None keeps it.
 
     Returns one row per segment (when ``segments`` and the attribute lists some) followed by a row for
     the whole run (disturbance at its start). Transient metrics (overshoot, settling time) run from the
@@ -531,6 +545,8 @@ def compute(h5_path: str, segments: bool = True) -> list[dict[str, Any]]:
     power_factor() result + voltage, current), ``notes``.
     """
     spec = load_spec(h5_path)
+    if band is not None:
+        spec["band"] = check_band(band)
     time, sig = read_signals(h5_path, [r for r in signal_refs(spec) if not r[0].startswith(("iq", "grid_voltage"))])
     if time.size < 2:
         raise MetricsError(f"the log holds {time.size} sample(s)")

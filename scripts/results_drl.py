@@ -20,6 +20,7 @@ import sys
 import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
 SCENARIOS = [("stable_flat", "the stable condition (training never sees it: it trains on all_situation)"),
              ("all_situation", "the training scenario (neutral section placed by seed 0)"),
              ("grid_voltage", "unseen process 1: catenary steps 27.5 → 19 → 27.5 → 29 kV"),
@@ -78,6 +79,7 @@ def convergence(rows: list[dict[str, float]], window: int = 5, tol: float = 0.1)
 
 
 def main() -> int:
+    from blocksim.compare import COLUMNS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--curves", nargs="*", default=[], metavar="NAME=DIR", help="training runs to plot")
     ap.add_argument("--ablation", nargs="*", default=[], metavar="NAME=DIR", help="ablation runs (equal budgets)")
@@ -109,6 +111,22 @@ def main() -> int:
         parts.append(f"### {scen}: {what}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
                      f"![u_dc and primary current, PI and DRL](figures/compare-{scen}.png)\n")
         print(scen, flush=True)
+    parts.append("### Settling at tighter bands (stable_flat)\n")
+    parts.append("At the metrics' ±2 % band both controllers' start-up dips stay inside it (settling 0 s); "
+                 "the same runs measured against tighter bands (`--band`, docs/metrics.md) tell them apart. "
+                 "Longest settling time over the segments (the start-up's), in s:\n")
+    band_rows = ["| band | PI (s) | DRL (s) |", "|---|---|---|"]
+    for band in ("0.01", "0.005", "0.0025"):
+        cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
+               "--scenario", "stable_flat", "--seed", "0", "--out", "runs/compare-band",
+               "-o", "runs/compare-band/stable_flat.png", "--markdown", "--band", band]
+        lines = [line.split("|") for line in sh(exe + cmd[1:]).splitlines() if line.startswith("| dual")]
+        col = 1 + [k for k, _h, _u in COLUMNS].index("settling_s")     # cells[0] is before the first '|'
+        settle = {cells[1].strip(): cells[col].strip() for cells in lines}
+        band_rows.append(f"| ±{float(band) * 100:g} % | {settle['dual_rectifier_pi']} | {settle['dual_rectifier_drl']} |")
+    shown = " ".join(cmd).replace(f"--band {band}", "--band BAND")
+    parts.append(f"```\n{shown}\n```\n\n" + "\n".join(band_rows) + "\n")
+
     parts.append("## The rate: the PI structure at the agent's 1 kHz\n")
     parts.append("The PI baseline with its voltage and current loops sampled every 1 ms instead of every "
                  "0.1 ms, gains unchanged (the PLL, the sequencer and the modulation stay at 10 kHz, as "

@@ -63,3 +63,56 @@ def test_cli_compare_table_and_figure(tmp_path):
     lines = [line for line in res.stdout.splitlines() if line.startswith("| small") or line.startswith("| large")]
     assert len(lines) == 2
     assert os.path.isfile(tmp_path / "o" / "compare-default.png")
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "cli.py"), "compare", paths[0], "--out", str(tmp_path / "o"),
+                          "--band", "0.01"], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines()[0] == "scenario: default, settling band +-1 %"
+
+
+DIP = """
+blocksim: 1
+name: dip
+solver: {method: ode4, dt: 1.0e-4, stop_time: 0.8}
+blocks:
+  ref:  {type: sources.Constant, params: {value: 3600}}
+  kick: {type: sources.Step, params: {step_time: 0.3, initial: 0, final: 1}}
+  lag:  {type: continuous.TransferFunction, params: {num: [1], den: [TAU, 1]}}
+  drop: {type: math.Gain, params: {k: 200}}
+  back: {type: math.Gain, params: {k: 200}}
+  udc:  {type: math.Sum, params: {signs: "+-+"}}
+connections:
+  - kick.y -> [lag.u, drop.u]
+  - lag.y -> back.u
+  - ref.y -> udc.u1
+  - drop.y -> udc.u2
+  - back.y -> udc.u3
+log:
+  signals: [udc.y]
+metrics:
+  udc: udc.y
+  udc_ref_v: 3600
+  segments: [{name: a, start: 0.0, end: 0.3}, {name: b, start: 0.3, end: 0.8, disturbance: 0.3}]
+"""
+
+
+@pytest.mark.parametrize("band, band_v", [(None, 72.0), (0.01, 36.0), (0.005, 18.0)])
+def test_compare_band_replaces_the_settling_band(tmp_path, band, band_v):
+    # u = U* - 200 e^(-(t - 0.3)/tau) from 0.3 s: its 10 ms centred average enters U* +- band_v at
+    # tau ln(200 k / band_v) after the step, k = (2 tau / T) sinh(T / 2 tau) (docs/metrics.md)
+    tau, t_avg = 0.03, 0.01
+    path = tmp_path / "dip.yaml"
+    path.write_text(DIP.replace("TAU", str(tau)))
+    row = run_compare([str(path)], None, str(tmp_path / "out"), overrides={}, band=band)[0]
+    k = 2 * tau / t_avg * math.sinh(t_avg / (2 * tau))
+    assert row["settling_s"] == pytest.approx(tau * math.log(200 * k / band_v), abs=2e-4)
+
+
+def test_compare_refuses_a_bad_band_before_running(tmp_path):
+    from blocksim.metrics import MetricsError
+    with pytest.raises(MetricsError, match="settling band"):
+        run_compare([_diagram(tmp_path, "small", 20.0)], None, str(tmp_path / "never"), overrides={}, band=1.5)
+    assert not os.path.exists(tmp_path / "never")
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "cli.py"), "compare", _diagram(tmp_path, "small", 20.0),
+                          "--out", str(tmp_path / "never"), "--band", "0"], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2 and "argument --band: the settling band" in res.stderr and "Traceback" not in res.stderr
+    assert not os.path.exists(tmp_path / "never")

@@ -280,6 +280,19 @@ def test_compute_per_segment_and_whole_run(log):
     assert len(M.compute(str(log), segments=False)) == 1
 
 
+def test_compute_with_a_band_in_place_of_the_logs(log):
+    # the log's 2 % band (72 V) replaced by 3 % (108 V) and 1 % (36 V): the step segment's dip enters
+    # each at tau ln(200 k / band), the closed form of the module docstring
+    for band, band_v in ((0.03, 108.0), (0.01, 36.0)):
+        step = M.compute(str(log), band=band)[1]
+        assert step["udc"]["band"] == band
+        assert step["udc"]["settling_time_s"] == pytest.approx(settle_after(band_v=band_v), abs=2e-6)
+    assert M.compute(str(log))[1]["udc"]["settling_time_s"] == pytest.approx(settle_after(), abs=2e-6)
+    for bad in (0, 1, -0.01, float("nan"), "x"):
+        with pytest.raises(M.MetricsError, match="settling band"):
+            M.compute(str(log), band=bad)
+
+
 def test_format_table_has_units_and_numbers(log):
     text = M.format_table(M.compute(str(log)))
     lines = text.splitlines()
@@ -367,6 +380,19 @@ def test_cli_metrics_errors_exit_2_without_traceback(tmp_path):
                                                "diagram has no metrics: section)\n")
     res = blocksim("metrics", "missing.h5", cwd=tmp_path)
     assert (res.returncode, res.stderr) == (2, "missing.h5: error: no such file\n")
+
+
+def test_cli_metrics_band(tmp_path, log):
+    res = blocksim("metrics", "run.h5", "--segments", "--json", "--band", "0.01", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    step = json.loads(res.stdout)[1]
+    assert step["udc"]["settling_time_s"] == pytest.approx(settle_after(band_v=36.0), abs=2e-6)
+    res = blocksim("metrics", "run.h5", "--segments", "--band", "0.01", cwd=tmp_path)
+    assert res.returncode == 0 and "settling time (+-1 %, 10 ms avg)" in res.stdout
+    for bad in ("0", "1.5", "one"):
+        res = blocksim("metrics", "run.h5", "--band", bad, cwd=tmp_path)
+        assert res.returncode == 2 and "Traceback" not in res.stderr
+        assert "argument --band: the settling band" in res.stderr and res.stdout == ""
 
 
 def test_report_after_run_prints_table_or_a_warning(tmp_path, log, capsys):

@@ -12,6 +12,9 @@ Each diagram is run (with its log in ``OUT/{name}-{scenario}.h5``) and its metri
 - the grid current: THD of the primary current and the power factor, over the last cycles of the
   last segment.
 
+The table prints 5 significant digits: controllers that differ by 0.02 % of IAE or 2e-5 of PF
+(0.98975 against 0.98973) are told apart.
+
 The figure overlays every diagram's u_dc (top) and primary current over the last 60 ms (bottom).
 """
 from __future__ import annotations
@@ -98,7 +101,7 @@ def _cell(v: Any) -> str:
     if isinstance(v, float):
         if math.isinf(v):
             return "never"
-        return f"{v:.4g}"
+        return f"{v:.5g}"
     return str(v)
 
 

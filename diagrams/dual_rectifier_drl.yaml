@@ -51,6 +51,10 @@ parameters:
                             # (docs/training.md, "The 100 Hz notch"); 1: no notch
   notch_w_rad: 2 * pi * 100 * ts_ctrl_s
   notch_gain: (1 - 2 * notch_r * cos(notch_w_rad) + notch_r * notch_r) / (2 - 2 * cos(notch_w_rad))  # unit DC gain
+  iq_notch_r: 0.8           # pole radius of the notch in the agent's q-current-error observations (docs/training.md,
+  iq_notch_hz: 300          # "The q-current notch"); 1: no notch
+  iq_notch_w_rad: 2 * pi * iq_notch_hz * ts_ctrl_s
+  iq_notch_gain: (1 - 2 * iq_notch_r * cos(iq_notch_w_rad) + iq_notch_r * iq_notch_r) / (2 - 2 * cos(iq_notch_w_rad))
 blocks:
   cat:    {type: supply.Catenary, params: {times_s: grid_times_s, kv_rms: grid_kv,
                                            dead_start_s: dead_start_s, dead_end_s: dead_end_s}}
@@ -101,7 +105,10 @@ blocks:
                     den: [1, -2 * notch_r * cos(notch_w_rad), notch_r * notch_r]}}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
   # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0)
-  e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_agent_s}
+  e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_ctrl_s}
+  iq_notch: {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
+             params: {num: [iq_notch_gain, -2 * iq_notch_gain * cos(iq_notch_w_rad), iq_notch_gain],
+                      den: [1, -2 * iq_notch_r * cos(iq_notch_w_rad), iq_notch_r * iq_notch_r]}}
   id_diff: {type: math.Sum, params: {signs: "+-"}, sample_time: ts_ctrl_s}
   id_diff_avg: {type: discrete.TransferFunction, sample_time: ts_ctrl_s, params: {num: avg_1ms_num, den: avg_1ms_den}}
   id_diff2: {type: routing.Mux, params: {n_inputs: 2}}
@@ -176,7 +183,8 @@ connections:
   - e_run.y -> e_avg.u
   - e_avg.y -> [notch.u, reward.e_udc]
   - notch.y -> err.u1
-  - e_iq.y -> [err.u2, reward.e_i]
+  - e_iq.y -> [iq_notch.u, reward.e_i]
+  - iq_notch.y -> err.u2
   - err.y -> agent.error
   - vd_lo.y -> i_ff.u2
   - i_ff.y -> extra.u3

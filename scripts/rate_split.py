@@ -7,8 +7,8 @@ costs"): the dual rectifier's policy (by default the warm start of the training 
 * ``1 kHz``: the diagram as it is (the agent acts every 1 ms);
 * ``10 kHz``: the agent acts every 0.1 ms (``ts_agent_s = 1e-4``), every input sampled at 10 kHz;
 * ``10 kHz, e_udc held``, ``10 kHz, e_iq held``, ``10 kHz, extra held``: the agent at 10 kHz
-  with one group of its inputs (the voltage error after the notch; the two q-current errors; the
-  d currents and P/e_d) passed through a 1 kHz zero-order hold, the rest at 10 kHz;
+  with one group of its inputs (the voltage error after its notch; the two q-current errors after
+  theirs; the d currents and P/e_d) passed through a 1 kHz zero-order hold, the rest at 10 kHz;
 
 and the 10 kHz PI (``dual_rectifier_pi.yaml``) for reference.
 
@@ -35,8 +35,7 @@ HOLD = "  hold_1k: {type: discrete.ZeroOrderHold, sample_time: 1.0e-3}\n"
 # the connection each held group replaces, and its replacement through hold_1k
 HELD = {
     "e_udc held": ("  - notch.y -> err.u1\n", "  - notch.y -> hold_1k.u\n  - hold_1k.y -> err.u1\n"),
-    "e_iq held": ("  - e_iq.y -> [err.u2, reward.e_i]\n",
-                  "  - e_iq.y -> [hold_1k.u, reward.e_i]\n  - hold_1k.y -> err.u2\n"),
+    "e_iq held": ("  - iq_notch.y -> err.u2\n", "  - iq_notch.y -> hold_1k.u\n  - hold_1k.y -> err.u2\n"),
     "extra held": ("  - extra.y -> agent.extra\n", "  - extra.y -> hold_1k.u\n  - hold_1k.y -> agent.extra\n"),
 }
 

@@ -15,7 +15,7 @@ with ``--ki-q 50``, the PI's, and ``--kp-v 0.54``, the PI's too).
 
 Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kc-q 2 ...]
 [--ki-q 150 ...] [--kp-v 0.54 ...] [--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM]
-[--set NAME=VALUE] [--full] [--out runs/scan]``.
+[--set NAME=VALUE] [--full] [--digits 4] [--out runs/scan]``.
 """
 from __future__ import annotations
 
@@ -87,6 +87,7 @@ def main() -> int:
     ap.add_argument("--ki-v", type=float, nargs="+", default=[KI_V_A_VS], help="voltage-loop ki (A/(V s))")
     ap.add_argument("--diagram", default=DIAGRAM)
     ap.add_argument("--full", action="store_true", help="every column of blocksim compare, not only peak / IAE")
+    ap.add_argument("--digits", type=int, default=4, help="significant digits of every number (default 4)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a diagram or block parameter for every run (as blocksim compare --set)")
     ap.add_argument("--seed", type=int, default=0)
@@ -117,7 +118,7 @@ def main() -> int:
             row = run_compare([args.diagram], scenario, os.path.join(args.out, tag), seed=args.seed,
                               overrides={**sets, "agent.policy": path})[0]
             row["return"] = episode_return(row["h5"])
-            cells.append(" / ".join("—" if row[k] is None else f"{row[k]:.4g}" for k, _h in cols))
+            cells.append(" / ".join("—" if row[k] is None else f"{row[k]:.{args.digits}g}" for k, _h in cols))
         print(f"| {kc:g} | {kc_q:g} | {ki_q:g} | {kp:g} | {ki:g} | " + " | ".join(cells) + " |", flush=True)
     return 0
 

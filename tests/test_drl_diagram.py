@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+import yaml
 
 import blocksim
 
@@ -43,6 +44,42 @@ def test_integral_action_zeroes_the_true_mean_error(name):
     t, udc = r.time, r["dc.udc"].ravel()
     window = (t >= 1.0 - 1e-9) & (t < 2.0 - 1e-9)
     assert abs(np.mean(udc[window]) - 3600.0) < 0.5
+
+
+def test_iq_notch_takes_the_aliased_switching_ripple_out_of_the_agents_q_observations():
+    """The dual diagram's ``iq_notch`` (docs/training.md, "The q-current notch"): its coefficients,
+    from the diagram's expressions, have a zero at ``iq_notch_hz`` and unit DC gain, and
+    ``iq_notch_r: 1`` makes it the identity. In the closed loop, the 1 kHz samples of the
+    unfiltered q-current error e_iq = -(i_q + k (i_d - i_d1) averaged over 1 ms), computed here from
+    the logged currents at the agent's instants, carry the carrier's sidebands (400 and 600 Hz in the
+    dq frame) aliased onto 400 Hz; what the agent observes carries a tenth of that or less."""
+    path = os.path.join(ROOT, "diagrams", "dual_rectifier_drl.yaml")
+    with open(path, encoding="utf-8") as fh:
+        params = yaml.safe_load(fh)["parameters"]
+    f_notch_hz, k_balance = float(params["iq_notch_hz"]), float(params["iq_balance_a_a"])
+    for r_pole, identity in ((float(params["iq_notch_r"]), False), (1.0, True)):
+        p = blocksim.load(path, {"iq_notch_r": r_pole}).evaluate()["iq_notch"]
+        num, den = np.asarray(p["num"], float), np.asarray(p["den"], float)
+        h = lambda f_hz: np.polyval(num, np.exp(2j * np.pi * f_hz * 1e-4)) / np.polyval(den, np.exp(2j * np.pi * f_hz * 1e-4))
+        assert abs(h(0.0) - 1.0) < 1e-12
+        if identity:
+            np.testing.assert_allclose(num, den, rtol=0, atol=1e-15)
+        else:
+            assert r_pole < 1 and abs(h(f_notch_hz)) < 1e-9 and abs(h(5.0)) > 0.99
+    r = shipped_run("dual_rectifier_drl")
+    per_ctrl = int(round(1e-4 / (r.time[1] - r.time[0])))
+    t = r.time[::per_ctrl]                                          # the 10 kHz instants
+    id_diff = (r["ca.id"] - r["cb.id"]).ravel()[::per_ctrl]
+    e_iq = -(r["ca.iq"].ravel()[::per_ctrl] + k_balance * np.convolve(id_diff, np.ones(10) / 10)[:t.size])
+    seen = r["agent.obs"][::per_ctrl, 1]
+    at_agent = (np.arange(t.size) % 10 == 0) & (t >= 1.0 - 1e-9) & (t < 2.0 - 1e-9)   # every 1 ms, 1-2 s
+    t1 = t[at_agent]
+
+    def amplitude(x: np.ndarray, f_hz: float) -> float:
+        return float(2 * abs(np.mean((x - x.mean()) * np.exp(-2j * np.pi * f_hz * t1))))
+    unfiltered, observed = amplitude(e_iq[at_agent], 400.0), amplitude(seen[at_agent], 400.0)
+    assert unfiltered > 5.0 and observed < 0.1 * unfiltered      # 15.5 and 1.0 A
+    assert np.std(seen[at_agent]) < 0.5 * np.std(e_iq[at_agent])  # 3.4 and 12.2 A rms
 
 
 def test_iq_balance_evens_out_the_two_converters_d_currents():

@@ -104,7 +104,10 @@ blocks:
            params: {num: [notch_gain, -2 * notch_gain * cos(notch_w_rad), notch_gain],
                     den: [1, -2 * notch_r * cos(notch_w_rad), notch_r * notch_r]}}
   iq:     {type: routing.Mux, params: {n_inputs: 2}}
-  # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0)
+  # the q-axis errors e_iq = i_q* - i_q, i_q* = [-k, k] x (i_d - i_d1) averaged over 1 ms (zero when k = 0);
+  # the agent observes them through a notch at iq_notch_hz (the reward sees them without): sampled at
+  # 1 kHz, i_q carries the carrier's sidebands (400 and 600 Hz in the dq frame) folded onto 400 Hz
+  # (docs/training.md, "The q-current notch")
   e_iq:   {type: math.Sum, params: {signs: "--"}, sample_time: ts_ctrl_s}
   iq_notch: {type: discrete.TransferFunction, sample_time: ts_ctrl_s,
              params: {num: [iq_notch_gain, -2 * iq_notch_gain * cos(iq_notch_w_rad), iq_notch_gain],

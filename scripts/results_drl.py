@@ -27,6 +27,10 @@ SCENARIOS = [("stable_flat", "the stable condition (training never sees it: it t
              ("extreme_load", "unseen process 2: 0 → 275 km/h on +30 ‰ and back on −30 ‰")]
 
 
+OTHER_SCENARIOS = ["grade_change", "ns_flat", "ns_uphill", "ns_downhill", "ns_uphill_step", "mismatch_plus",
+                   "mismatch_minus", "power_table_half"]
+
+
 def sh(cmd: list[str]) -> str:
     out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
     if out.returncode != 0:
@@ -111,6 +115,31 @@ def main() -> int:
         parts.append(f"### {scen}: {what}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
                      f"![u_dc and primary current, PI and DRL](figures/compare-{scen}.png)\n")
         print(scen, flush=True)
+    parts.append("### The repository's other scenarios\n")
+    parts.append("Not named by the issue, and not used for any choice: the scenarios of "
+                 "[results-pi.md](results-pi.md) that the sections above do not show (power_table asks for "
+                 "more than the power unit can take, see there). PI / DRL, the DRL's better figure in bold:\n")
+    keys = [k for k, _h, _u in COLUMNS]
+    shown = [("peak_dev_v", "peak \\|u_dc − U*\\| (V)"), ("iae_vs", "IAE (V·s)"), ("sigma_pct", "σ max (%)"),
+             ("pp_v", "ΔU_pp (V)"), ("thd_primary_pct", "THD (%)")]
+    other_rows = ["| scenario | " + " | ".join(h for _k, h in shown) + " |", "|---|" + "---|" * len(shown)]
+    for scen in OTHER_SCENARIOS:
+        cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
+               "--scenario", scen, "--seed", "0", "--out", "runs/compare-other", "-o",
+               f"runs/compare-other/{scen}.png", "--markdown"]
+        cells = {line.split("|")[1].strip(): line.split("|") for line in sh(exe + cmd[1:]).splitlines()
+                 if line.startswith("| dual")}
+        pi_cells, drl_cells = cells["dual_rectifier_pi"], cells["dual_rectifier_drl"]
+        row = []
+        for k, _h in shown:
+            i = 1 + keys.index(k)
+            a, b = pi_cells[i].strip(), drl_cells[i].strip()
+            row.append(f"{a} / **{b}**" if float(b) < float(a) else f"{a} / {b}")
+        other_rows.append(f"| {scen} | " + " | ".join(row) + " |")
+        print(scen, flush=True)
+    shown_cmd = " ".join(cmd).replace(scen, "SCENARIO")
+    parts.append(f"```\n{shown_cmd}\n```\n\n" + "\n".join(other_rows) + "\n")
+
     parts.append("### Settling at tighter bands (stable_flat)\n")
     parts.append("At the metrics' ±2 % band both controllers' start-up dips stay inside it (settling 0 s); "
                  "the same runs measured against tighter bands (`--band`, docs/metrics.md) tell them apart. "

@@ -46,6 +46,24 @@ def test_integral_action_zeroes_the_true_mean_error(name):
     assert abs(np.mean(udc[window]) - 3600.0) < 0.5
 
 
+def check_notch(block: str, r_param: str, r_pole: float, f_notch_hz: float, f_pass_hz: float, pass_gain: float) -> None:
+    """The dual diagram's notch ``block`` with its pole radius ``r_param`` = ``r_pole``, from the
+    diagram's expressions at the 10 kHz rate: unit DC gain; r = 1 the identity (numerator =
+    denominator); r < 1 a zero at ``f_notch_hz`` and |H| > ``pass_gain`` at ``f_pass_hz``."""
+    path = os.path.join(ROOT, "diagrams", "dual_rectifier_drl.yaml")
+    p = blocksim.load(path, {r_param: r_pole}).evaluate()[block]
+    num, den = np.asarray(p["num"], float), np.asarray(p["den"], float)
+
+    def h(f_hz: float) -> complex:
+        z = np.exp(2j * np.pi * f_hz * 1e-4)
+        return np.polyval(num, z) / np.polyval(den, z)
+    assert abs(h(0.0) - 1.0) < 1e-12
+    if r_pole == 1.0:
+        np.testing.assert_allclose(num, den, rtol=0, atol=1e-15)
+    else:
+        assert abs(h(f_notch_hz)) < 1e-9 and abs(h(f_pass_hz)) > pass_gain
+
+
 def test_iq_notch_takes_the_aliased_switching_ripple_out_of_the_agents_q_observations():
     """The dual diagram's ``iq_notch`` (docs/training.md, "The q-current notch"): its coefficients,
     from the diagram's expressions, have a zero at ``iq_notch_hz`` and unit DC gain, and
@@ -57,15 +75,9 @@ def test_iq_notch_takes_the_aliased_switching_ripple_out_of_the_agents_q_observa
     with open(path, encoding="utf-8") as fh:
         params = yaml.safe_load(fh)["parameters"]
     f_notch_hz, k_balance = float(params["iq_notch_hz"]), float(params["iq_balance_a_a"])
-    for r_pole, identity in ((float(params["iq_notch_r"]), False), (1.0, True)):
-        p = blocksim.load(path, {"iq_notch_r": r_pole}).evaluate()["iq_notch"]
-        num, den = np.asarray(p["num"], float), np.asarray(p["den"], float)
-        h = lambda f_hz: np.polyval(num, np.exp(2j * np.pi * f_hz * 1e-4)) / np.polyval(den, np.exp(2j * np.pi * f_hz * 1e-4))
-        assert abs(h(0.0) - 1.0) < 1e-12
-        if identity:
-            np.testing.assert_allclose(num, den, rtol=0, atol=1e-15)
-        else:
-            assert r_pole < 1 and abs(h(f_notch_hz)) < 1e-9 and abs(h(5.0)) > 0.99
+    assert float(params["iq_notch_r"]) < 1.0
+    for r_pole in (float(params["iq_notch_r"]), 1.0):
+        check_notch("iq_notch", "iq_notch_r", r_pole, f_notch_hz, 5.0, 0.99)
     r = shipped_run("dual_rectifier_drl")
     per_ctrl = int(round(1e-4 / (r.time[1] - r.time[0])))
     t = r.time[::per_ctrl]                                          # the 10 kHz instants
@@ -112,16 +124,8 @@ def test_notch_takes_the_100_hz_ripple_out_of_the_agents_voltage_observation():
     the identity; in the closed loop the 100 Hz component of the voltage error the agent observes
     is a fifth or less of that in the 1 ms average of U* − u_dc (computed here from the log), which
     the reward sees."""
-    path = os.path.join(ROOT, "diagrams", "dual_rectifier_drl.yaml")
-    for r_pole, identity in ((0.9, False), (1.0, True)):
-        p = blocksim.load(path, {"notch_r": r_pole}).evaluate()["notch"]
-        num, den = np.asarray(p["num"], float), np.asarray(p["den"], float)
-        h = lambda f_hz: np.polyval(num, np.exp(2j * np.pi * f_hz * 1e-4)) / np.polyval(den, np.exp(2j * np.pi * f_hz * 1e-4))
-        assert abs(h(0.0) - 1.0) < 1e-12
-        if identity:
-            np.testing.assert_allclose(num, den, rtol=0, atol=1e-15)
-        else:
-            assert abs(h(100.0)) < 1e-9 and abs(h(20.0)) > 0.9
+    for r_pole in (0.9, 1.0):
+        check_notch("notch", "notch_r", r_pole, 100.0, 20.0, 0.9)
     r = shipped_run("dual_rectifier_drl")
     window = (r.time >= 1.0 - 1e-9) & (r.time < 2.0 - 1e-9)
     t = r.time[window]

@@ -2,7 +2,9 @@
 """Compare the shipped DRL agents with the PI baseline and write docs/results.md with its figures.
 
 For each scenario: ``blocksim compare`` of the PI and the DRL diagram (dual, and single for the
-stable condition), the stable condition's metrics of the DRL diagram, and the training curves
+stable condition), the stable condition's metrics of the DRL diagram, the dual diagrams on the
+repository's other scenarios (one table) and on the stable condition at tighter settling bands,
+the PI at the agent's rate, and the training curves
 of the runs named on the command line (the shipped policies' runs and the ablation). The text
 before the generated part is ``docs/results.intro.md``.
 Run: ``.venv/bin/python scripts/results_drl.py --curves NAME=DIR ... --ablation NAME=DIR ...``
@@ -36,6 +38,19 @@ def sh(cmd: list[str]) -> str:
     if out.returncode != 0:
         raise SystemExit(f"command failed ({out.returncode}): {' '.join(cmd)}\n{out.stdout}\n{out.stderr}")
     return out.stdout
+
+
+def compare_rows(cmd: list[str]) -> dict[str, dict[str, str]]:
+    """Run ``cmd`` (a ``blocksim compare ... --markdown`` command line) and return its table's
+    rows as {diagram: {column key of blocksim.compare.COLUMNS: cell text}}."""
+    from blocksim.compare import COLUMNS
+    keys = [k for k, _h, _u in COLUMNS]
+    rows = {}
+    for line in sh([sys.executable, os.path.join(REPO, "cli.py"), *cmd[1:]]).splitlines():
+        if line.startswith("| ") and not line.startswith("| diagram "):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows[cells[0]] = dict(zip(keys, cells))
+    return rows
 
 
 def read_curve(folder: str) -> list[dict[str, float]]:
@@ -83,7 +98,6 @@ def convergence(rows: list[dict[str, float]], window: int = 5, tol: float = 0.1)
 
 
 def main() -> int:
-    from blocksim.compare import COLUMNS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--curves", nargs="*", default=[], metavar="NAME=DIR", help="training runs to plot")
     ap.add_argument("--ablation", nargs="*", default=[], metavar="NAME=DIR", help="ablation runs (equal budgets)")
@@ -119,7 +133,6 @@ def main() -> int:
     parts.append("Not named by the issue, and not used for any choice: the scenarios of "
                  "[results-pi.md](results-pi.md) that the sections above do not show (power_table asks for "
                  "more than the power unit can take, see there). PI / DRL, the DRL's better figure in bold:\n")
-    keys = [k for k, _h, _u in COLUMNS]
     shown = [("peak_dev_v", "peak \\|u_dc − U*\\| (V)"), ("iae_vs", "IAE (V·s)"), ("sigma_pct", "σ max (%)"),
              ("pp_v", "ΔU_pp (V)"), ("thd_primary_pct", "THD (%)")]
     other_rows = ["| scenario | " + " | ".join(h for _k, h in shown) + " |", "|---|" + "---|" * len(shown)]
@@ -127,13 +140,10 @@ def main() -> int:
         cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
                "--scenario", scen, "--seed", "0", "--out", "runs/compare-other", "-o",
                f"runs/compare-other/{scen}.png", "--markdown"]
-        cells = {line.split("|")[1].strip(): line.split("|") for line in sh(exe + cmd[1:]).splitlines()
-                 if line.startswith("| dual")}
-        pi_cells, drl_cells = cells["dual_rectifier_pi"], cells["dual_rectifier_drl"]
+        cells = compare_rows(cmd)
         row = []
         for k, _h in shown:
-            i = 1 + keys.index(k)
-            a, b = pi_cells[i].strip(), drl_cells[i].strip()
+            a, b = cells["dual_rectifier_pi"][k], cells["dual_rectifier_drl"][k]
             row.append(f"{a} / **{b}**" if float(b) < float(a) else f"{a} / {b}")
         other_rows.append(f"| {scen} | " + " | ".join(row) + " |")
         print(scen, flush=True)
@@ -149,10 +159,9 @@ def main() -> int:
         cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
                "--scenario", "stable_flat", "--seed", "0", "--out", "runs/compare-band",
                "-o", "runs/compare-band/stable_flat.png", "--markdown", "--band", band]
-        lines = [line.split("|") for line in sh(exe + cmd[1:]).splitlines() if line.startswith("| dual")]
-        col = 1 + [k for k, _h, _u in COLUMNS].index("settling_s")     # cells[0] is before the first '|'
-        settle = {cells[1].strip(): cells[col].strip() for cells in lines}
-        band_rows.append(f"| ±{float(band) * 100:g} % | {settle['dual_rectifier_pi']} | {settle['dual_rectifier_drl']} |")
+        cells = compare_rows(cmd)
+        band_rows.append(f"| ±{float(band) * 100:g} % | {cells['dual_rectifier_pi']['settling_s']} | "
+                         f"{cells['dual_rectifier_drl']['settling_s']} |")
     shown = " ".join(cmd).replace(f"--band {band}", "--band BAND")
     parts.append(f"```\n{shown}\n```\n\n" + "\n".join(band_rows) + "\n")
 

@@ -40,13 +40,19 @@ def sh(cmd: list[str]) -> str:
     return out.stdout
 
 
+def blocksim(cmd: list[str]) -> str:
+    """The output of ``cmd``, a ``blocksim ...`` command line as printed on this page, run through
+    this checkout's ``cli.py`` with this interpreter."""
+    return sh([sys.executable, os.path.join(REPO, "cli.py"), *cmd[1:]])
+
+
 def compare_rows(cmd: list[str]) -> dict[str, dict[str, str]]:
     """Run ``cmd`` (a ``blocksim compare ... --markdown`` command line) and return its table's
     rows as {diagram: {column key of blocksim.compare.COLUMNS: cell text}}."""
     from blocksim.compare import COLUMNS
     keys = [k for k, _h, _u in COLUMNS]
     rows = {}
-    for line in sh([sys.executable, os.path.join(REPO, "cli.py"), *cmd[1:]]).splitlines():
+    for line in blocksim(cmd).splitlines():
         if line.startswith("| ") and not line.startswith("| diagram "):
             cells = [c.strip() for c in line.strip().strip("|").split("|")]
             rows[cells[0]] = dict(zip(keys, cells))
@@ -107,7 +113,6 @@ def main() -> int:
     ap.add_argument("--bench", help="a file holding the output of benchmarks/bench_training.py, quoted under Speed")
     ap.add_argument("--out", default="docs/results.md")
     args = ap.parse_args()
-    exe = [sys.executable, os.path.join(REPO, "cli.py")]
     figs = os.path.join(REPO, "docs", "figures")
     os.makedirs(figs, exist_ok=True)
     parts: list[str] = []
@@ -116,7 +121,7 @@ def main() -> int:
     for name in ("dual_rectifier_drl", "single_rectifier_drl"):
         h5 = f"runs/{name}-stable_flat.h5"
         cmd = ["blocksim", "run", f"diagrams/{name}.yaml", "--scenario", "stable_flat", "--out", h5, "--no-progress"]
-        text = sh(exe + cmd[1:])
+        text = blocksim(cmd)
         parts.append(f"```\n{' '.join(cmd)}\n```\n\n```\n{text.rstrip()}\n```\n")
 
     parts.append("## DRL against PI, one scenario at a time\n")
@@ -124,7 +129,7 @@ def main() -> int:
         png = f"docs/figures/compare-{scen}.png"
         cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",
                "--scenario", scen, "--seed", "0", "--out", "runs/compare", "-o", png, "--markdown"]
-        text = sh(exe + cmd[1:])
+        text = blocksim(cmd)
         table = "\n".join(line for line in text.splitlines() if line.startswith("|"))
         parts.append(f"### {scen}: {what}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
                      f"![u_dc and primary current, PI and DRL](figures/compare-{scen}.png)\n")
@@ -174,7 +179,7 @@ def main() -> int:
         cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "--scenario", scen, "--seed", "0",
                "--out", "runs/compare-pi-1khz", "-o", f"runs/compare-pi-1khz/{scen}.png", "--markdown",
                "--set", "vloop.ts_s=1e-3", "--set", "ca.ts_s=1e-3", "--set", "cb.ts_s=1e-3"]
-        lines = [line for line in sh(exe + cmd[1:]).splitlines() if line.startswith("|")]
+        lines = [line for line in blocksim(cmd).splitlines() if line.startswith("|")]
         if not rate_rows:
             rate_rows += ["| scenario " + lines[0], "|---" + lines[1]]
         rate_rows.append(f"| {scen} " + lines[2].replace("dual_rectifier_pi", "PI at 1 kHz"))
@@ -185,7 +190,7 @@ def main() -> int:
     png = f"docs/figures/compare-single-{scen}.png"
     cmd = ["blocksim", "compare", "diagrams/single_rectifier_pi.yaml", "diagrams/single_rectifier_drl.yaml",
            "--scenario", scen, "--out", "runs/compare", "-o", png, "--markdown"]
-    text = sh(exe + cmd[1:])
+    text = blocksim(cmd)
     table = "\n".join(line for line in text.splitlines() if line.startswith("|"))
     parts.append(f"### single rectifier, {scen}\n\n```\n{' '.join(cmd)}\n```\n\n{table}\n\n"
                  f"![u_dc, PI and DRL, one converter](figures/compare-single-{scen}.png)\n")

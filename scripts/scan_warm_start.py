@@ -63,6 +63,16 @@ def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
                action_names=spec.action_names, config={"warm_start_gains": k.tolist()}).save(path)
 
 
+def kc_q_arg(text: str) -> float | str:
+    """argparse type of ``--kc-q``: a number (V/A), or 'kc' for Kc_q equal to each Kc."""
+    if text == "kc":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"takes numbers or 'kc', got {text!r}") from None
+
+
 def episode_return(h5_path: str) -> float:
     """The undiscounted sum of the reward block's r over the agent steps with the pulses
     released (what TD3 maximises, up to the discount), from a compare log: r is held for 1 ms,
@@ -80,7 +90,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--kc", type=float, nargs="+", default=[0.9, 1.2, 1.8, 2.4, 3.0, 4.0, 5.0, 6.0])
     ap.add_argument("--scenarios", nargs="+", default=["stable_flat", "all_situation", "grid_voltage", "extreme_load"])
-    ap.add_argument("--kc-q", nargs="+", default=[str(KC_Q_V_A)],
+    ap.add_argument("--kc-q", type=kc_q_arg, nargs="+", default=[KC_Q_V_A],
                     help="q-axis current gain (V/A); 'kc': equal to Kc")
     ap.add_argument("--ki-q", type=float, nargs="+", default=[KI_Q_V_AS], help="q-axis integral gain (V/(A s))")
     ap.add_argument("--kp-v", type=float, nargs="+", default=[KP_V_A_V], help="voltage-loop kp (A/V)")
@@ -99,17 +109,11 @@ def main() -> int:
     cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
     cols.append(("return", "return"))
     head = " / ".join(h for _k, h in cols)
-    for text in args.kc_q:
-        if text != "kc":
-            try:
-                float(text)
-            except ValueError:
-                ap.error(f"--kc-q takes numbers or 'kc', got {text!r}")
     print("| Kc (V/A) | Kc_q (V/A) | Ki_q (V/(A s)) | kp_v (A/V) | ki_v (A/(V s)) | "
           + " | ".join(f"{s}: {head}" for s in args.scenarios) + " |")
     print("|---|---|---|---|---|" + "---|" * len(args.scenarios))
-    for kc, kc_q_text, ki_q, kp, ki in itertools.product(args.kc, args.kc_q, args.ki_q, args.kp_v, args.ki_v):
-        kc_q = kc if kc_q_text == "kc" else float(kc_q_text)
+    for kc, kc_q_given, ki_q, kp, ki in itertools.product(args.kc, args.kc_q, args.ki_q, args.kp_v, args.ki_v):
+        kc_q = kc if kc_q_given == "kc" else kc_q_given
         tag = f"kc{kc:g}_kcq{kc_q:g}_kiq{ki_q:g}_kp{kp:g}_ki{ki:g}"
         path = os.path.join(args.out, f"warm_{tag}.npz")
         policy_file(gains(kc, kp, ki, kc_q, ki_q), path, args.diagram)

@@ -18,10 +18,10 @@ from types import ModuleType
 
 import numba
 
-from . import __version__
-from .compiler import Layout, Node
-from .nbutil import NOALIAS, raise_unswitch_threshold
 from .inliner import NotInlinable, instantiate, parse_kernel, partial_eval
+from .layout import Layout, Node
+from .nbutil import NOALIAS, raise_unswitch_threshold
+from .version import __version__
 
 SEGMENT_THRESHOLD = int(os.environ.get("BLOCKSIM_SEGMENT_THRESHOLD", "200"))  # lines, above: segments
 SEGMENT_LINES = int(os.environ.get("BLOCKSIM_SEGMENT_LINES", "100"))          # lines per segment
@@ -729,7 +729,7 @@ def _precompile_segments(module: ModuleType, path: str, mod_name: str, source: s
     loads them. numba compiles under a process-wide lock, so this is the only way to use more
     than one core, and the segments are most of a large diagram's compile time. Any failure
     leaves the work to this process, as without workers."""
-    import subprocess
+    import subprocess   # here, not at the top: only a new large schedule starts workers
     found = list(_SEGMENT_DEF.finditer(source))
     workers = min(compile_workers(), len(found) // 2)
     if workers < 2:

@@ -1,96 +1,28 @@
 """Compilation: instantiate blocks, resolve connections, widths and rates, sort, lay out arrays.
 
-The result, a :class:`Layout`, says where every signal, state and parameter lives in the
-flat float64 arrays; :mod:`blocksim.codegen` turns it into one numba schedule.
+The result, a :class:`~blocksim.layout.Layout`, says where every signal, state and parameter
+lives in the flat float64 arrays; :mod:`blocksim.codegen` turns it into one numba schedule.
 """
 from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import networkx as nx
 import numpy as np
 
-from .block import CONSTANT, CONTINUOUS, INHERITED, Block, In, ParamError, Rate, WidthError
+from .block import CONSTANT, CONTINUOUS, INHERITED, ParamError, Rate, WidthError
 from .errors import DiagramError, Location
-from .model import BlockSpec, Connection, Endpoint, Model, _resolve
+from .layout import Layout, LogSignal, Node, describe_ports, resolve_signal
+from .params import ScopeEvaluator, evaluate_blocks, resolve
+from .spec import Connection, Diagram, Endpoint
 
 
-@dataclass
-class Node:
-    """One leaf block placed in the schedule."""
-
-    path: str
-    spec: BlockSpec
-    block: Block
-    in_ports: dict[str, In]
-    out_ports: list[str]
-    rate: Rate | None = None
-    drivers: dict[str, tuple[str, str]] = field(default_factory=dict)   # in port -> (src path, src port)
-    out_slices: dict[str, tuple[int, int]] = field(default_factory=dict)
-    u_sources: list[tuple[int, int]] = field(default_factory=list)       # per input port: sig slice
-    u_slice: tuple[int, int] | None = None   # contiguous sig slice when no gather is needed
-    ub_slice: tuple[int, int] = (0, 0)        # gather buffer slice otherwise
-    x_slice: tuple[int, int] = (0, 0)
-    z_slice: tuple[int, int] = (0, 0)
-    p_slice: tuple[int, int] = (0, 0)
-    y_slice: tuple[int, int] = (0, 0)
-    index: int = 0
-
-    @property
-    def cls(self) -> type[Block]:
-        return type(self.block)
-
-    @property
-    def external(self) -> bool:
-        return bool(getattr(self.block, "external", False))
-
-
-@dataclass
-class LogSignal:
-    name: str        # e.g. 'sub/pi/y' (HDF5 path under /signals)
-    label: str       # as written, 'sub/pi.y'
-    sig: tuple[int, int]
-    unit: str
-    rate: str
-
-
-@dataclass
-class Layout:
-    model: Model
-    nodes: list[Node]               # in execution order
-    dt: float
-    method: str
-    n_sig: int
-    n_x: int
-    n_z: int
-    n_p: int
-    n_ub: int
-    log_signals: list[LogSignal]
-    graph: nx.DiGraph
-    values: dict[str, dict[str, Any]]
-
-    def node(self, path: str) -> Node:
-        for n in self.nodes:
-            if n.path == path:
-                return n
-        raise KeyError(path)
-
-
-def compile_model(model: Model, overrides: dict[str, Any], cache_dir: str | None = None):
-    """Build the layout, generate and compile the schedule, return a Simulation."""
-    from .codegen import build_schedule
-    from .simulation import Simulation
-    overrides = {**model.overrides, **overrides}      # those given to load() first
-    layout = build_layout(model, overrides)
-    module, source, digest = build_schedule(layout, cache_dir)
-    return Simulation(layout, module, source, digest, overrides)
-
-
-def build_layout(model: Model, overrides: dict[str, Any]) -> Layout:
-    values = model.evaluate(overrides)
+def build_layout(model: Diagram, overrides: dict[str, Any]) -> Layout:
+    """Instantiate the blocks, connect them, infer widths and rates, sort them into execution order
+    and lay out the arrays (``overrides`` on top of those the diagram was loaded with)."""
+    values = evaluate_blocks(model, overrides)
     nodes = _instantiate(model, values)
     _connect(model, nodes)
     _widths(model, nodes)
@@ -101,7 +33,7 @@ def build_layout(model: Model, overrides: dict[str, Any]) -> Layout:
     return layout
 
 
-def _instantiate(model: Model, values: dict[str, dict[str, Any]]) -> dict[str, Node]:
+def _instantiate(model: Diagram, values: dict[str, dict[str, Any]]) -> dict[str, Node]:
     nodes: dict[str, Node] = {}
     for path, spec in model.blocks.items():
         try:
@@ -114,11 +46,7 @@ def _instantiate(model: Model, values: dict[str, dict[str, Any]]) -> dict[str, N
     return nodes
 
 
-def _describe_ports(names: list[str]) -> str:
-    return ", ".join(names) if names else "none"
-
-
-def _connect(model: Model, nodes: dict[str, Node]) -> None:
+def _connect(model: Diagram, nodes: dict[str, Node]) -> None:
     subs = model.subsystems
     drivers: dict[Endpoint, Connection] = {}
 
@@ -130,12 +58,12 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
                 if len(ports) == 1:
                     return Endpoint(ep.block, next(iter(ports)))
                 raise DiagramError(f"subsystem '{ep.block}' has {len(ports)} {side}put ports "
-                                   f"({_describe_ports(list(ports))}): name one", loc)
+                                   f"({describe_ports(list(ports))}): name one", loc)
             if ep.port not in ports:
                 other = subs[ep.block].outputs if side == "in" else subs[ep.block].inputs
                 what = "an output" if ep.port in other else "no such port"
                 raise DiagramError(f"subsystem '{ep.block}' has no {side}put port '{ep.port}' ({what}; its "
-                                   f"{side}puts: {_describe_ports(list(ports))})", loc)
+                                   f"{side}puts: {describe_ports(list(ports))})", loc)
             return ep
         node = nodes.get(ep.block)
         if node is None:
@@ -148,7 +76,7 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
             if len(ports) == 1:
                 return Endpoint(ep.block, ports[0])
             raise DiagramError(f"block '{ep.block}' ({node.cls.type_name}) has {len(ports)} {side}put ports "
-                               f"({_describe_ports(ports)}): name one as '{ep.block}.PORT'", loc)
+                               f"({describe_ports(ports)}): name one as '{ep.block}.PORT'", loc)
         if ep.port not in ports:
             other = node.out_ports if side == "in" else list(node.in_ports)
             kind = f"'{ep.port}' is an {'output' if side == 'in' else 'input'} port" if ep.port in other else \
@@ -156,7 +84,7 @@ def _connect(model: Model, nodes: dict[str, Node]) -> None:
             close = difflib.get_close_matches(ep.port, ports, n=1)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise DiagramError(f"block '{ep.block}' ({node.cls.type_name}): {kind} (its {side}puts: "
-                               f"{_describe_ports(ports)}){hint}", loc)
+                               f"{describe_ports(ports)}){hint}", loc)
         return ep
 
     resolved: list[Connection] = []
@@ -215,7 +143,7 @@ def _local(path: str) -> str:
     return path.rsplit("/", 1)[-1]
 
 
-def _subsystem_loc(model: Model, sub_path: str) -> Location:
+def _subsystem_loc(model: Diagram, sub_path: str) -> Location:
     """Where the parent file declares subsystem ``sub_path``."""
     return model.subsystems[sub_path].block_loc or model.loc
 
@@ -232,7 +160,7 @@ def _conn_loc(node: Node, port: str) -> Location:
     return node.spec.param_locs.get(f"<in:{port}>", node.spec.loc)
 
 
-def _widths(model: Model, nodes: dict[str, Node]) -> None:
+def _widths(model: Diagram, nodes: dict[str, Node]) -> None:
     out_w: dict[tuple[str, str], int | None] = {}
     order = sorted(nodes.values(), key=lambda n: n.index)
 
@@ -302,9 +230,8 @@ def _parse_sample_time(node: Node, dt: float, evaluator=None) -> Rate | None:
     elif isinstance(raw, str) and raw == "constant":
         raw = CONSTANT
     else:
-        from .model import _ScopeEvaluator
-        names = (evaluator or _ScopeEvaluator({})).values(spec.scope)
-        raw = _resolve(raw, names, loc, f"block '{node.path}' sample_time")
+        names = (evaluator or ScopeEvaluator({})).values(spec.scope)
+        raw = resolve(raw, names, loc, f"block '{node.path}' sample_time")
     if isinstance(raw, (list, tuple)) and len(raw) != 2:
         raise DiagramError(f"block '{node.path}': sample_time must be a period or [period, offset], got "
                            f"{list(raw)!r}", loc)
@@ -344,9 +271,8 @@ def _parse_sample_time(node: Node, dt: float, evaluator=None) -> Rate | None:
     return Rate("discrete", int(round(ticks)), int(round(off)))
 
 
-def _rates(model: Model, nodes: dict[str, Node], dt: float, overrides: dict[str, Any] | None = None) -> None:
-    from .model import _ScopeEvaluator
-    evaluator = _ScopeEvaluator(overrides or {})     # a sample time may name an overridden parameter
+def _rates(model: Diagram, nodes: dict[str, Node], dt: float, overrides: dict[str, Any] | None = None) -> None:
+    evaluator = ScopeEvaluator(overrides or {})     # a sample time may name an overridden parameter
     explicit = {p: _parse_sample_time(n, dt, evaluator) for p, n in nodes.items()}
     for p, n in nodes.items():
         if n.block.n_x and explicit[p] is None:
@@ -391,7 +317,7 @@ def _inherit(ins: list[Rate | None], node: Node) -> Rate | None:
     return Rate("discrete", period, offsets.pop() if len(offsets) == 1 else 0)
 
 
-def _sort(model: Model, nodes: dict[str, Node]) -> tuple[list[Node], nx.DiGraph]:
+def _sort(model: Diagram, nodes: dict[str, Node]) -> tuple[list[Node], nx.DiGraph]:
     full = nx.MultiDiGraph()
     ft = nx.DiGraph()
     for n in nodes.values():
@@ -420,7 +346,7 @@ def _sort(model: Model, nodes: dict[str, Node]) -> tuple[list[Node], nx.DiGraph]
     return [nodes[p] for p in order], full
 
 
-def _lay_out(model: Model, order: list[Node], graph: nx.DiGraph, dt: float,
+def _lay_out(model: Diagram, order: list[Node], graph: nx.DiGraph, dt: float,
              values: dict[str, dict[str, Any]]) -> Layout:
     sig = x = z = p = ub = 0
     for i, node in enumerate(order):
@@ -462,36 +388,7 @@ def _lay_out(model: Model, order: list[Node], graph: nx.DiGraph, dt: float,
                   n_ub=ub, log_signals=logs, graph=graph, values=values)
 
 
-def resolve_signal(model: Model, by_path: dict[str, Node], text: str) -> tuple[str, str]:
-    """A signal name ``a/b.port`` (or ``a/b/port``, or ``a/b`` for a single-output block) to
-    (block path, port); subsystem ports resolve to their driver."""
-    text = text.strip()
-    if "." in text:
-        path, _, port = text.rpartition(".")
-    elif text in by_path:
-        path, port = text, ""
-    else:
-        path, _, port = text.rpartition("/")
-    if path in by_path:
-        node = by_path[path]
-        if not port:
-            if len(node.out_ports) != 1:
-                raise KeyError(f"block '{path}' has outputs {_describe_ports(node.out_ports)}: name one")
-            port = node.out_ports[0]
-        if port not in node.out_ports:
-            raise KeyError(f"block '{path}' ({node.cls.type_name}) has no output '{port}' (its outputs: "
-                           f"{_describe_ports(node.out_ports)})")
-        return path, port
-    virtual = getattr(model, "_virtual", {})
-    ep = Endpoint(path, port)
-    if ep in virtual:
-        return virtual[ep].block, virtual[ep].port
-    close = difflib.get_close_matches(path, list(by_path), n=3)
-    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
-    raise KeyError(f"no signal '{text}': no block '{path}'{hint}")
-
-
-def _log_signals(model: Model, by_path: dict[str, Node]) -> list[LogSignal]:
+def _log_signals(model: Diagram, by_path: dict[str, Node]) -> list[LogSignal]:
     out: list[LogSignal] = []
     dt = model.solver["dt"]
     if model.log["signals"] is None:

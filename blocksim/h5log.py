@@ -10,7 +10,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from . import __version__
+from .version import __version__
 
 
 class H5Log:

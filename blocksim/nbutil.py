@@ -47,7 +47,7 @@ def enable_noalias() -> bool:
     (or with ``BLOCKSIM_NOALIAS=0``)."""
     if os.environ.get("BLOCKSIM_NOALIAS", "1") == "0":
         return False
-    try:
+    try:   # numba's internals, imported here so that a numba without them only loses the flag
         from numba.core import cpu
         from numba.core.compiler import Flags
         from numba.core.options import TargetOptions
@@ -82,7 +82,7 @@ def raise_unswitch_threshold() -> int:
     if _UNSWITCH is None:
         value = _unswitch_threshold()
         if value:
-            import llvmlite.binding as llvm
+            import llvmlite.binding as llvm   # here: only when an option is set (numba brings it)
             llvm.set_option("blocksim", f"-unswitch-threshold={value}")
         _UNSWITCH = value
     return _UNSWITCH

@@ -12,9 +12,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .compiler import Layout, Node, resolve_signal
 from .errors import DiagramError, SimulationError
 from .h5log import H5Log
+from .layout import Layout, Node, resolve_signal
+from .params import evaluate_blocks
 
 CHUNK_SECONDS = 0.1          # simulated time between flushes, progress and Ctrl-C checks
 MIN_CHUNK_STEPS = 100_000    # ... but never fewer base steps than this (keeps Python overhead negligible)
@@ -203,7 +204,7 @@ class Simulation:
         return node.block.values[pname]
 
     def _packed_for(self, overrides: dict[str, Any]) -> tuple[np.ndarray, list[tuple[Node, dict]]]:
-        values = self.model.evaluate(overrides)
+        values = evaluate_blocks(self.model, overrides)
         p = self.p.copy()
         changed = []
         for node in self.layout.nodes:
@@ -509,6 +510,6 @@ def _progress(flag: bool | None, total: int, dt: float):
         flag = sys.stderr.isatty()
     if not flag or total < 1:
         return None
-    from tqdm import tqdm
+    from tqdm import tqdm   # here, not at the top: only a run with a progress bar needs it
     return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, leave=False,
                 desc="simulating")

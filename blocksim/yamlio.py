@@ -1,6 +1,8 @@
-"""YAML loading that keeps every node's line and column, with ``yaml.safe_load`` semantics."""
+"""YAML loading that keeps every node's line and column, with ``yaml.safe_load`` semantics, and
+the shape checks (mapping, list, allowed keys) that report a mistake at its line and column."""
 from __future__ import annotations
 
+import difflib
 from typing import Any
 
 import yaml
@@ -175,3 +177,40 @@ def key_loc(container: Any, key: Any, default: Location) -> Location:
 def loc_of(obj: Any, default: Location) -> Location:
     """The location of a Marked container itself."""
     return getattr(obj, "loc", default)
+
+
+def check_keys(mapping: Any, allowed: tuple, what: str, default: Location) -> None:
+    """Refuse a key of ``mapping`` that is not in ``allowed`` (``what`` names the kind of key in the
+    message), suggesting the closest allowed one."""
+    for key in mapping:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else f" (allowed: {', '.join(allowed)})"
+            raise DiagramError(f"unknown {what} '{key}'{hint}", key_loc(mapping, key, default))
+
+
+def as_mapping(value: Any, parent: Any, key: str, default: Location) -> MarkedDict:
+    """``parent[key]`` (given as ``value``) as a MarkedDict: an empty one for a missing value (None);
+    a DiagramError at its location if it is not a mapping."""
+    if value is None:
+        value = MarkedDict()
+        value.loc, value.key_locs, value.value_locs = value_loc(parent, key, default), {}, {}
+    if not isinstance(value, dict):
+        raise DiagramError(f"'{key}' must be a mapping", value_loc(parent, key, default))
+    if not isinstance(value, MarkedDict):
+        marked = MarkedDict(value)
+        marked.loc, marked.key_locs, marked.value_locs = default, {}, {}
+        value = marked
+    return value
+
+
+def as_list(value: Any, parent: Any, key: str, default: Location) -> list:
+    """``parent[key]`` (given as ``value``) as a list: [] for None, ``[value]`` for a scalar; a
+    DiagramError at its location for any other non-list."""
+    if value is None:
+        return []
+    if isinstance(value, (str, int, float)):
+        return [value]
+    if not isinstance(value, list):
+        raise DiagramError(f"'{key}' must be a list", value_loc(parent, key, default))
+    return value

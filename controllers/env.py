@@ -31,7 +31,8 @@ import numpy as np
 
 import blocksim
 from blocksim.errors import DiagramError, Location
-from blocksim.model import draw_scenario
+from blocksim.params import ScopeEvaluator
+from blocksim.scenarios import draw_scenario
 from blocksim.yamlio import key_loc, value_loc
 
 from .agent import agent_views
@@ -188,10 +189,9 @@ def _vector(value: Any, n: int, name: str, sec: dict, top: Location) -> np.ndarr
 
 def _parameter_value(model, name: str, loc: Location) -> float:
     """A diagram parameter's value, by name."""
-    from blocksim.model import _ScopeEvaluator
     if name not in model.parameter_names():
         raise DiagramError(f"environment 'period_s': no diagram parameter '{name}'", loc)
-    return _ScopeEvaluator(model.overrides).values(model.scope)[name]
+    return ScopeEvaluator(model.overrides).values(model.scope)[name]
 
 
 def make_env(diagram: str, **kwargs: Any) -> DiagramEnv:

@@ -41,7 +41,7 @@ import numpy as np
 
 import blocksim
 from blocksim.errors import DiagramError, Location
-from blocksim.model import draw_scenario
+from blocksim.scenarios import draw_scenario, find_scenario
 from blocksim.yamlio import key_loc, value_loc
 
 from .agent import agent_views
@@ -237,7 +237,6 @@ class Trainer:
             self.overrides["shaped_reward"] = 1 if reward_kind == "shaped" else 0
         self.spec = spec = training_spec(self.diagram)
         if scenario is not None:
-            from blocksim.model import find_scenario
             spec.scenario = find_scenario(scenario, os.path.dirname(self.diagram))
         if episodes is not None:
             spec.episodes = int(episodes)

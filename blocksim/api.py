@@ -1,0 +1,94 @@
+"""The pipeline put together: load a diagram into a :class:`Model` (load, scenarios, flatten,
+parameters) and compile it into a :class:`~blocksim.simulation.Simulation` (layout, code
+generation). This is the last stage: it imports every other one, and none imports it.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from .codegen import build_schedule
+from .compiler import build_layout
+from .errors import Location
+from .flatten import Flattener
+from .load import check_header, import_block_modules, parse_log, parse_solver
+from .params import ScopeEvaluator, evaluate_blocks
+from .scenarios import _parse_metrics, apply_scenario, diagram_seed, scenario_stop_time
+from .simulation import Simulation
+from .spec import Diagram, Scope
+from .yamlio import as_mapping, load_yaml_file, load_yaml_text
+
+
+class Model(Diagram):
+    """A loaded, flattened diagram (the fields of :class:`~blocksim.spec.Diagram`) with the
+    operations that need the later stages: evaluating its parameters and compiling it."""
+
+    def evaluate(self, overrides: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+        """Evaluate every block's parameters (with ``overrides``: ``NAME`` for a diagram parameter,
+        ``path.param`` for a block or subsystem parameter; on top of those given to ``load()``, as
+        ``compile`` does). Returns path -> coerced values."""
+        return evaluate_blocks(self, overrides)
+
+    def compile(self, overrides: dict[str, Any] | None = None, cache_dir: str | None = None) -> Simulation:
+        """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk)."""
+        return compile_model(self, overrides or {}, cache_dir=cache_dir)
+
+
+def compile_model(model: Diagram, overrides: dict[str, Any], cache_dir: str | None = None) -> Simulation:
+    """Build the layout, generate and compile the schedule, return a Simulation (``overrides`` on
+    top of those given to ``load()``; ``cache_dir``: where compiled schedules are kept)."""
+    overrides = {**model.overrides, **overrides}      # those given to load() first
+    layout = build_layout(model, overrides)
+    module, source, digest = build_schedule(layout, cache_dir)
+    return Simulation(layout, module, source, digest, overrides)
+
+
+def load_model(path: str, overrides: dict[str, Any] | None = None, scenario: str | None = None,
+               seed: int | None = None) -> Model:
+    """Read, check and flatten the diagram file ``path`` (see :func:`blocksim.load`)."""
+    data, text = load_yaml_file(path)
+    return _assemble(data, text, path, overrides, scenario=scenario, seed=seed)
+
+
+def load_model_text(text: str, name: str = "<string>", base_dir: str = ".",
+                    overrides: dict[str, Any] | None = None, scenario: str | None = None,
+                    seed: int | None = None) -> Model:
+    """Like :func:`load_model` for YAML ``text`` named ``name`` (subsystem files and scenarios
+    resolve against ``base_dir``)."""
+    data = load_yaml_text(text, name)
+    return _assemble(data, text, name, overrides, base_dir=base_dir, scenario=scenario, seed=seed)
+
+
+def _assemble(data: Any, text: str, file: str, overrides: dict[str, Any] | None, base_dir: str | None = None,
+              scenario: str | None = None, seed: int | None = None) -> Model:
+    top = Location(file, 1, 1)
+    root = check_header(data, file)
+    import_block_modules(root, top)
+    texts = {os.path.abspath(file) if os.path.exists(file) else file: text}
+    scen, merged_defs = apply_scenario(root, file, base_dir or os.path.dirname(os.path.abspath(file)), scenario,
+                                       top, texts, seed)
+    defs = merged_defs if merged_defs is not None else as_mapping(root.get("parameters", {}), root, "parameters", top)
+    scope = Scope(file=file, definitions=defs)
+    builder = Flattener(file)
+    builder.texts = texts
+    builder.flatten(root, file, base_dir or os.path.dirname(os.path.abspath(file)), "", scope, [os.path.abspath(file)])
+    top_ports = builder.ports.pop("", None)
+
+    values_scope = ScopeEvaluator(overrides or {})   # solver, log and metrics may name overridden parameters
+    top_values = values_scope.values(scope)
+    solver = parse_solver(root, top_values, top)
+    stop_time = scenario_stop_time(scen, top_values)
+    if stop_time is not None:
+        solver["stop_time"] = stop_time
+    log = parse_log(root, top_values, top)
+    metrics = _parse_metrics(root, scen, top_values, top)
+    model = Model(name=str(root.get("name") or os.path.splitext(os.path.basename(file))[0]), file=file, text=text,
+                  texts=texts, solver=solver, log=log, seed=diagram_seed(root, scen, seed, top), scope=scope,
+                  blocks=builder.blocks, connections=builder.connections, subsystems=builder.ports,
+                  top_ports=top_ports, loc=top, metrics=metrics,
+                  scenario=None if scen is None else {k: scen[k] for k in ("name", "file", "description", "seed",
+                                                                           "random")},
+                  overrides=dict(overrides or {}))
+    evaluate_blocks(model)   # every parameter error is reported at load time
+    model.sections = {key: root[key] for key in ("training", "environment") if key in root}
+    return model

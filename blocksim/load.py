@@ -1,0 +1,259 @@
+"""Reading one diagram file: the checks of its header and keys, and the parsing of its blocks'
+entries, connections, subsystem ports, solver and log sections into :mod:`blocksim.spec` types.
+
+This stage looks at one file at a time; :mod:`blocksim.flatten` walks the subsystem files and
+:mod:`blocksim.api` assembles the whole diagram.
+"""
+from __future__ import annotations
+
+import difflib
+import importlib
+import math
+import re
+from typing import Any
+
+from . import registry
+from .block import Block
+from .errors import DiagramError, Location
+from .params import resolve
+from .spec import Connection, Endpoint, SubsystemPorts
+from .yamlio import MarkedDict, as_list, as_mapping, check_keys, key_loc, loc_of, value_loc
+
+FORMAT_VERSIONS = (1,)
+TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
+            "ports", "imports", "seed", "scenario", "metrics", "training", "environment")
+BLOCK_KEYS = ("type", "params", "sample_time", "file", "description")
+SOLVER_KEYS = ("method", "dt", "stop_time")
+LOG_KEYS = ("file", "signals", "decimation")
+SOLVERS = ("ode1", "ode2", "ode4")
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")   # a block, port or parameter name
+_ARROW = "->"
+
+
+def check_header(data: Any, file: str) -> MarkedDict:
+    """The file's top-level mapping, once its format version and its keys are checked."""
+    top = Location(file, 1, 1)
+    if not isinstance(data, dict):
+        raise DiagramError("a diagram must be a YAML mapping with keys 'blocksim', 'blocks', 'connections', ...",
+                           loc_of(data, top))
+    if "blocksim" not in data:
+        raise DiagramError(f"missing format version key 'blocksim' (supported: {', '.join(map(str, FORMAT_VERSIONS))})",
+                           loc_of(data, top))
+    version = data["blocksim"]
+    if version not in FORMAT_VERSIONS or isinstance(version, bool):
+        raise DiagramError(f"unknown format version {version!r} (this blocksim reads version "
+                           f"{', '.join(map(str, FORMAT_VERSIONS))})", value_loc(data, "blocksim", top))
+    check_keys(data, TOP_KEYS, "top-level key", top)
+    return data
+
+
+def import_block_modules(root: MarkedDict, top: Location) -> None:
+    """Import the modules the diagram's ``imports`` key names (each registers its block types)."""
+    for mod in as_list(root.get("imports", []), root, "imports", top):
+        try:
+            importlib.import_module(str(mod))
+        except Exception as exc:   # ImportError, ValueError('Empty module name'), errors inside the module
+            raise DiagramError(f"cannot import block module '{mod}': {exc}",
+                               value_loc(root, "imports", top)) from None
+
+
+def check_block_entry(name: Any, spec: Any, bloc: Location, prefix: str) -> tuple[str, str, MarkedDict]:
+    """Check one entry ``name: spec`` of a file's ``blocks`` section (declared at ``bloc``, in the
+    subsystem ``prefix``); returns (full path, type name, its ``params`` mapping)."""
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise DiagramError(f"block name {name!r} must be an identifier (letters, digits, '_')", bloc)
+    if name in ("in", "out"):
+        raise DiagramError(f"'{name}' is reserved for a subsystem's ports; choose another block name", bloc)
+    if not isinstance(spec, dict):
+        raise DiagramError(f"block '{name}' must be a mapping with at least 'type'", bloc)
+    check_keys(spec, BLOCK_KEYS, f"key of block '{name}'", bloc)
+    path = f"{prefix}/{name}" if prefix else name
+    type_name = spec.get("type")
+    if not isinstance(type_name, str):
+        raise DiagramError(f"block '{name}' needs a 'type' (a block type name or 'subsystem')",
+                           value_loc(spec, "type", bloc))
+    params = as_mapping(spec.get("params", {}), spec, "params", bloc)
+    return path, type_name, params
+
+
+def leaf_block_class(path: str, type_name: str, spec: MarkedDict, bloc: Location) -> type[Block]:
+    """The registered class of a leaf block's ``type`` (``spec`` is its entry, declared at ``bloc``)."""
+    if "file" in spec:
+        raise DiagramError("'file' is only for blocks of type 'subsystem'", key_loc(spec, "file", bloc))
+    if ":" in type_name and not all(part.strip() for part in type_name.split(":", 1)):
+        raise DiagramError(f"block '{path}': bad block type '{type_name}': write a registered name such as "
+                           "'math.Gain', or 'module.path:ClassName'", value_loc(spec, "type", bloc))
+    try:
+        return registry.lookup(type_name)
+    except KeyError as exc:
+        raise DiagramError(f"block '{path}': {exc.args[0]}", value_loc(spec, "type", bloc)) from None
+    except Exception as exc:   # importing 'module:Class' failed in another way
+        raise DiagramError(f"block '{path}': cannot load block type '{type_name}': {exc}",
+                           value_loc(spec, "type", bloc)) from None
+
+
+def parse_connections(root: MarkedDict, prefix: str, text: str, top: Location) -> list[Connection]:
+    """The file's ``connections`` section (``text`` is the file's text, for column numbers)."""
+    lines = text.splitlines()
+    out: list[Connection] = []
+    for i, item in enumerate(as_list(root.get("connections", []), root, "connections", top)):
+        cloc = value_loc(root["connections"], i, top)
+        out.extend(parse_connection(item, cloc, prefix, lines))
+    return out
+
+
+def parse_ports(root: MarkedDict, top: Location, is_top: bool) -> SubsystemPorts:
+    """A subsystem file's ``ports`` section (refused in the top-level file)."""
+    raw = root.get("ports")
+    if raw is None:
+        return SubsystemPorts({}, {}, top)
+    ploc = value_loc(root, "ports", top)
+    if is_top:
+        raise DiagramError("'ports' declares a subsystem's ports; a top-level diagram takes external inputs "
+                           "through blocks of type 'ports.Inport'", key_loc(root, "ports", top))
+    if not isinstance(raw, dict):
+        raise DiagramError("'ports' must be a mapping with 'inputs' and 'outputs'", ploc)
+    check_keys(raw, ("inputs", "outputs"), "key of 'ports'", ploc)
+    out = {}
+    for side in ("inputs", "outputs"):
+        items = raw.get(side) or []
+        ports: dict[str, int | None] = {}
+        if isinstance(items, list):
+            for i, n in enumerate(items):
+                ports[str(n)] = None
+        elif isinstance(items, dict):
+            for n, w in items.items():
+                if isinstance(w, dict):
+                    w = w.get("width")
+                if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+                    raise DiagramError(f"width of port '{n}' must be a positive integer",
+                                       value_loc(items, n, ploc))
+                ports[str(n)] = w
+        else:
+            raise DiagramError(f"'ports.{side}' must be a list of names or a mapping name -> width",
+                               value_loc(raw, side, ploc))
+        for n in ports:
+            if not NAME_RE.match(n):
+                raise DiagramError(f"port name {n!r} must be an identifier", value_loc(raw, side, ploc))
+        out[side] = ports
+    return SubsystemPorts(out["inputs"], out["outputs"], ploc)
+
+
+def _parse_endpoint(text: str, loc: Location, prefix: str) -> Endpoint:
+    text = text.strip()
+    block, dot, port = text.partition(".")
+    if not NAME_RE.match(block) or (dot and not NAME_RE.match(port)):
+        raise DiagramError(f"bad signal name '{text}': expected 'block.port'", loc)
+    if block in ("in", "out"):
+        if not prefix:
+            raise DiagramError(f"'{text}': '{block}.' names a subsystem port; this file is not used as a subsystem",
+                               loc)
+        if not dot:
+            raise DiagramError(f"'{text}': name the port, as '{block}.NAME'", loc)
+        return Endpoint(prefix, port, inner=True)   # the subsystem's own port (a virtual endpoint)
+    return Endpoint(f"{prefix}/{block}" if prefix else block, port or None)
+
+
+def _part_loc(lines: list[str], loc: Location, item: str, offset: int) -> Location:
+    """The location of ``item[offset:]`` when ``item`` is written on one line at ``loc`` (plain or
+    quoted); else ``loc`` itself."""
+    if not lines or not 1 <= loc.line <= len(lines) or loc.col < 1:
+        return loc
+    line, start = lines[loc.line - 1], loc.col - 1
+    if line.startswith(item, start):
+        return Location(loc.file, loc.line, start + offset + 1)
+    if line[start:start + 1] in ("'", '"') and line.startswith(item, start + 1):
+        return Location(loc.file, loc.line, start + offset + 2)
+    return loc
+
+
+def parse_connection(item: Any, loc: Location, prefix: str, lines: list[str] | None = None) -> list[Connection]:
+    """One connection ``'src.port -> dst.port'`` or ``'src.port -> [a.u, b.u]'`` written at ``loc``."""
+    if not isinstance(item, str) or _ARROW not in item:
+        raise DiagramError(f"a connection must be a string 'src.port -> dst.port' or 'src.port -> [a.u, b.u]', "
+                           f"got {item!r}", loc)
+    lines = lines or []
+    left, _, right_raw = item.partition(_ARROW)
+    right = right_raw.strip()
+    if _ARROW in right:
+        raise DiagramError("one arrow per connection: write a chain as separate connections", loc)
+    src_loc = _part_loc(lines, loc, item, len(left) - len(left.lstrip()))
+    src = _parse_endpoint(left, src_loc, prefix)
+    if src.block == prefix and prefix and left.strip().startswith("out."):
+        raise DiagramError(f"'{left.strip()}' is an output of this subsystem: it can only be driven", src_loc)
+    right_at = len(left) + len(_ARROW) + len(right_raw) - len(right_raw.lstrip())   # offset of 'right' in item
+    if right.startswith("[") and right.endswith("]"):
+        targets = []
+        cursor = right_at + 1
+        for t in right[1:-1].split(","):
+            if t.strip():
+                targets.append((t, cursor + len(t) - len(t.lstrip())))
+            cursor += len(t) + 1
+        if not targets:
+            raise DiagramError("empty target list", loc)
+    else:
+        targets = [(right, right_at)]
+    out = []
+    for t, at in targets:
+        dst_loc = _part_loc(lines, loc, item, at)
+        if t.strip().startswith("in.") and prefix:
+            raise DiagramError(f"'{t.strip()}' is an input of this subsystem: it can only be read", dst_loc)
+        out.append(Connection(src, _parse_endpoint(t, dst_loc, prefix), loc, src_loc, dst_loc))
+    return out
+
+
+def parse_solver(root: MarkedDict, names: dict[str, Any], top: Location) -> dict[str, Any]:
+    """The ``solver`` section (``names``: the top-level parameter values): method, dt, stop_time."""
+    raw = as_mapping(root.get("solver", {}), root, "solver", top)
+    check_keys(raw, SOLVER_KEYS, "solver key", loc_of(raw, top))
+    method = raw.get("method", "ode4")
+    if method not in SOLVERS:
+        close = difflib.get_close_matches(str(method), SOLVERS, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise DiagramError(f"unknown solver method {method!r} (choose {', '.join(SOLVERS)}){hint}",
+                           value_loc(raw, "method", top))
+    out: dict[str, Any] = {"method": method}
+    for key, default in (("dt", None), ("stop_time", 1.0)):
+        if key not in raw:
+            if default is None:
+                raise DiagramError("the solver section needs 'dt' (the base step in seconds)",
+                                   loc_of(raw, top) if "solver" in root else top)
+            out[key] = default
+            continue
+        val = resolve(raw[key], names, value_loc(raw, key, top), f"solver '{key}'")
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise DiagramError(f"solver '{key}' must be a number", value_loc(raw, key, top))
+        if key == "dt" and not 0 < val < math.inf:
+            raise DiagramError(f"solver 'dt' must be a finite number > 0, got {val}", value_loc(raw, key, top))
+        if key == "stop_time" and not 0 <= val < math.inf:
+            raise DiagramError(f"solver 'stop_time' must be a finite number >= 0, got {val}",
+                               value_loc(raw, key, top))
+        out[key] = float(val)
+    return out
+
+
+def parse_log(root: MarkedDict, names: dict[str, Any], top: Location) -> dict[str, Any]:
+    """The ``log`` section: file, decimation, signals (None: all) and where each signal is written."""
+    raw = as_mapping(root.get("log", {}), root, "log", top)
+    lloc = loc_of(raw, top)
+    check_keys(raw, LOG_KEYS, "log key", lloc)
+    out: dict[str, Any] = {"file": raw.get("file"), "decimation": 1, "signals": None, "signal_locs": []}
+    if out["file"] is not None and not isinstance(out["file"], str):
+        raise DiagramError("log 'file' must be a path", value_loc(raw, "file", lloc))
+    if "decimation" in raw:
+        dec = resolve(raw["decimation"], names, value_loc(raw, "decimation", lloc), "log 'decimation'")
+        if isinstance(dec, bool) or not isinstance(dec, (int, float)) or dec < 1 or int(dec) != dec:
+            raise DiagramError(f"log 'decimation' must be a positive integer, got {dec!r}",
+                               value_loc(raw, "decimation", lloc))
+        out["decimation"] = int(dec)
+    if "signals" in raw and raw["signals"] != "all":
+        sigs = as_list(raw["signals"], raw, "signals", lloc)
+        out["signals"] = []
+        for i, s in enumerate(sigs):
+            sloc = value_loc(raw["signals"], i, lloc) if isinstance(raw["signals"], list) else \
+                value_loc(raw, "signals", lloc)
+            if not isinstance(s, str):
+                raise DiagramError(f"a logged signal must be 'block.port', got {s!r}", sloc)
+            out["signals"].append(s)
+            out["signal_locs"].append(sloc)
+    return out

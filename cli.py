@@ -144,13 +144,14 @@ def _band(text: str) -> float:
 
 def add_band(p: argparse.ArgumentParser) -> None:
     p.add_argument("--band", type=_band, metavar="FRACTION",
-                   help="settling band as a fraction of U* (0.01: +-1 %%) in place of the diagram's metrics "
+                   help="settling band as a fraction of the reference (0.01: +-1 %%) in place of the diagram's metrics "
                         "band (default 0.02)")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from blocksim.compare import format_table, plot_overlay, run_compare
+    from blocksim.compare import format_table, run_compare
     from blocksim.metrics import MetricsError
+    from blocksim.plotting import plot_compare
     try:
         rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set),
                            band=args.band)
@@ -162,7 +163,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
           + (f", settling band +-{args.band * 100:g} %" if args.band is not None else ""))
     print(format_table(rows, markdown=args.markdown))
     png = args.output or os.path.join(args.out, f"compare-{scen}.png")
-    plot_overlay(rows, png, title=f"scenario {scen}")
+    plot_compare(rows, png, title=f"scenario {scen}")
     print(f"figure: {png}; logs: " + ", ".join(r["h5"] for r in rows))
     return 0
 
@@ -336,15 +337,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("h5")
     p.add_argument("signals", nargs="*", metavar="SIGNAL", help="block.port or sub/block.port")
     p.add_argument("-o", "--output", required=True, help="PNG path")
-    p.add_argument("--preset", choices=["grid", "iq"],
-                   help="grid: grid voltage, primary current and u_dc with its band; iq: the q-axis currents "
-                        "(signals named by the log's metrics attribute)")
+    p.add_argument("--preset", metavar="NAME",
+                   help="a plot view that the log's diagram declares in its plots: section (docs/metrics.md)")
     p.add_argument("--start", type=float, help="first time to plot [s]")
     p.add_argument("--end", type=float, help="last time to plot [s]")
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("metrics", help="DC-link overshoot, settling time and ripple, THD and power factor of a "
-                                       "log with a metrics attribute")
+    p = sub.add_parser("metrics", help="overshoot, settling time and ripple of the controlled signal, THD and "
+                                       "power factor of a log with a metrics attribute")
     p.add_argument("h5")
     p.add_argument("--segments", action="store_true",
                    help="one column per segment of the scenario, then the whole run (default: the whole run)")

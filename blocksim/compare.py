@@ -1,21 +1,23 @@
 """``blocksim compare``: several diagrams on one scenario, one table and one figure.
 
 Each diagram is run (with its log in ``OUT/{name}-{scenario}.h5``) and its metrics computed as
-``blocksim metrics`` does (docs/metrics.md). The table has one row per diagram:
+``blocksim metrics`` does (docs/metrics.md). Everything the comparison needs is named by the
+diagram's ``metrics:`` section: the controlled signal y, its reference r, and optionally the
+logged reference ``reference_signal`` r(t) and a ``hold`` signal. The table has one row per diagram:
 
-- the DC-link voltage: the worst overshoot σ over the segments (start-up included), the longest
-  settling time, the largest fluctuation ΔU_pp, the peak deviation max|u_dc − U*| and the
-  integral of the absolute error IAE = ∫|u_dc − U*| dt, both over the run after its first
-  segment (after start-up; over the whole run when the scenario has one segment), against the
-  sequencer's reference U*(t) (``seq.udc_ref_v``, with its restart ramp) and only while the
-  pulses are enabled (``seq.hold`` = 0) when the log has those signals;
-- the grid current: THD of the primary current and the power factor, over the last cycles of the
-  last segment.
+- the controlled signal: the worst overshoot σ over the segments (start-up included), the longest
+  settling time, the largest fluctuation Δy_pp, the peak deviation max|y − r(t)| and the integral
+  of the absolute error IAE = ∫|y − r(t)| dt, both over the run after its first segment (over the
+  whole run when the scenario has one segment), against ``reference_signal`` when the section
+  names one (else the constant r) and only where ``hold`` ≤ 0.5 when it names one (samples where
+  no controller acts: a blocked converter, a pre-charge);
+- the first of the section's ``currents``: its THD, and the power factor, over the last cycles of
+  the last segment.
 
-The table prints 5 significant digits: controllers that differ by 0.02 % of IAE or 2e-5 of PF
-(0.98975 against 0.98973) are told apart.
-
-The figure overlays every diagram's u_dc (top) and primary current over the last 60 ms (bottom).
+The column headers use the section's ``labels`` (signal, symbol, reference, unit). The table
+prints 5 significant digits: controllers that differ by 0.02 % of IAE or 2e-5 of PF are told apart.
+The figure (:func:`blocksim.plotting.plot_compare`) overlays every diagram's controlled signal and
+first current.
 """
 from __future__ import annotations
 
@@ -25,45 +27,42 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .metrics import compute, load_spec, read_signals
+import blocksim
 
-REFERENCE_SIGNAL = "seq.udc_ref_v"
-"""The time-varying U_dc* the peak deviation and IAE are measured against, when logged (else the
-metrics' constant ``udc_ref_v``)."""
-HOLD_SIGNAL = "seq.hold"
-"""Where this logged signal is > 0.5 (pulses blocked: a neutral section, the start-up's
-pre-charge) no controller acts, and those samples are left out of the peak deviation and IAE."""
-
-COLUMNS = (
-    ("diagram", "diagram", ""),
-    ("sigma_pct", "overshoot σ max", "%"),
-    ("settling_s", "longest settling", "s"),
-    ("pp_v", "largest ΔU_pp", "V"),
-    ("peak_dev_v", "peak |u_dc − U*|", "V"),
-    ("iae_vs", "IAE", "V·s"),
-    ("thd_primary_pct", "THD primary", "%"),
-    ("pf", "PF", ""),
-)
+from .metrics import check_band, compute, load_spec, read_signals
+from .metrics_spec import LABEL_DEFAULTS
 
 
-def _optional(h5_path: str, name: str) -> np.ndarray | None:
-    """A logged signal of width 1, or None when the log does not have it."""
-    from .metrics import MetricsError
-    try:
-        return read_signals(h5_path, [(name, name)])[1][name]
-    except MetricsError:
-        return None
+def columns(labels: dict[str, str] | None = None, current: str = "") -> tuple[tuple[str, str, str], ...]:
+    """The table's (row key, header, unit) columns, worded with a metrics section's ``labels``
+    and the label of the current whose THD is shown."""
+    lab = {**LABEL_DEFAULTS, **(labels or {})}
+    unit = lab["unit"]
+    return (
+        ("diagram", "diagram", ""),
+        ("sigma_pct", "overshoot σ max", "%"),
+        ("settling_s", "longest settling", "s"),
+        ("pp", f"largest Δ{lab['symbol']}_pp", unit),
+        ("peak_dev", f"peak |{lab['signal']} − {lab['reference']}|", unit),
+        ("iae", "IAE", f"{unit}·s" if unit else "s"),
+        ("thd_pct", f"THD {current}".rstrip(), "%"),
+        ("pf", "PF", ""),
+    )
 
 
-def summarize(h5_path: str, reference: str = REFERENCE_SIGNAL, hold: str = HOLD_SIGNAL,
-              band: float | None = None) -> dict[str, Any]:
+COLUMNS = columns()
+"""The columns with the default labels (the row keys are what scripts read)."""
+
+
+def summarize(h5_path: str, band: float | None = None) -> dict[str, Any]:
     """The comparison row of one log (see the module docstring); ``band``: the settling band in
-    place of the log's (``metrics.compute``)."""
+    place of the log's (``metrics.compute``). The row also carries ``labels`` and ``current`` (the
+    label of the current of ``thd_pct``) for the headers."""
     rows = compute(h5_path, segments=True, band=band)
     segs = rows[:-1] if len(rows) > 1 else rows
     sig, sett, pp = [], [], []
     for r in segs:
-        u = r.get("udc") or {}
+        u = r.get("tracking") or {}
         if u.get("overshoot"):
             sig.append(u["overshoot"]["sigma_pct"])
         st = u.get("settling_time_s")
@@ -72,27 +71,32 @@ def summarize(h5_path: str, reference: str = REFERENCE_SIGNAL, hold: str = HOLD_
             pp.append(u["fluctuation"]["pp_v"])
     last = segs[-1]
     spec = load_spec(h5_path)
-    time, data = read_signals(h5_path, [("udc", spec["udc"])])
-    udc = data[spec["udc"]]
-    ref = float(spec.get("udc_ref_v") or 3600.0)
-    t0 = segs[1]["start_s"] if len(segs) > 1 else time[0]
-    keep = time >= t0
-    ref_t = _optional(h5_path, reference)
-    held = _optional(h5_path, hold)
-    n = min([time.size] + [a.size for a in (ref_t, held) if a is not None])
-    time, udc, keep = time[:n], udc[:n], keep[:n]
-    if held is not None:
-        keep &= held[:n] < 0.5
-    err = np.abs(udc - (ref_t[:n] if ref_t is not None else ref))
-    dt = float(np.median(np.diff(time))) if time.size > 1 else 0.0
-    thd = last["thd"].get("primary", {}).get("thd_pct") if last.get("thd") else None
+    current = next(iter(spec["currents"]), "")
+    thd = last["thd"].get(current, {}).get("thd_pct") if last.get("thd") else None
     pf = last["power_factor"]["pf"] if last.get("power_factor") else None
-    return {"sigma_pct": max(sig) if sig else None, "reference": reference if ref_t is not None else ref,
-            "settling_s": max(sett) if sett else None,
-            "pp_v": max(pp) if pp else None,
-            "peak_dev_v": float(err[keep].max()) if keep.any() else None,
-            "iae_vs": float(err[keep].sum() * dt) if keep.any() else None,
-            "thd_primary_pct": thd, "pf": pf, "h5": h5_path}
+    row = {"sigma_pct": max(sig) if sig else None, "settling_s": max(sett) if sett else None,
+           "pp": max(pp) if pp else None, "peak_dev": None, "iae": None, "thd_pct": thd, "pf": pf,
+           "reference": spec["reference_signal"] or spec["reference"], "labels": spec["labels"],
+           "current": current, "h5": h5_path}
+    if spec["signal"]:
+        row["peak_dev"], row["iae"] = _tracking_error(h5_path, spec, segs[1]["start_s"] if len(segs) > 1 else None)
+    return row
+
+
+def _tracking_error(h5_path: str, spec: dict[str, Any], t0: float | None) -> tuple[float | None, float | None]:
+    """(max |y − r(t)|, ∫|y − r(t)| dt) from ``t0`` (None: the start) where the hold signal is ≤ 0.5."""
+    refs = [(key, spec[key]) for key in ("signal", "reference_signal", "hold") if spec[key]]
+    time, data = read_signals(h5_path, refs)
+    y = data[spec["signal"]]
+    ref = data[spec["reference_signal"]] if spec["reference_signal"] else spec["reference"]
+    keep = time >= (time[0] if t0 is None else t0)
+    if spec["hold"]:
+        keep &= data[spec["hold"]] < 0.5
+    err = np.abs(y - ref)
+    dt = float(np.median(np.diff(time))) if time.size > 1 else 0.0
+    if not keep.any():
+        return None, None
+    return float(err[keep].max()), float(err[keep].sum() * dt)
 
 
 def _cell(v: Any) -> str:
@@ -106,8 +110,10 @@ def _cell(v: Any) -> str:
 
 
 def format_table(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
-    heads = [f"{h} ({u})" if u else h for _k, h, u in COLUMNS]
-    cells = [[_cell(r.get(k)) for k, _h, _u in COLUMNS] for r in rows]
+    """The rows of :func:`run_compare` as a text (or Markdown) table, worded with the first row's labels."""
+    cols = columns(rows[0].get("labels"), rows[0].get("current", "")) if rows else COLUMNS
+    heads = [f"{h} ({u})" if u else h for _k, h, u in cols]
+    cells = [[_cell(r.get(k)) for k, _h, _u in cols] for r in rows]
     if markdown:
         heads = [h.replace("|", "\\|") for h in heads]
         lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
@@ -119,48 +125,11 @@ def format_table(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
     return "\n".join(out)
 
 
-def plot_overlay(rows: Sequence[dict[str, Any]], path: str, title: str = "") -> None:
-    """u_dc of every diagram (top) and their primary currents over the last 60 ms (bottom)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
-    for r in rows:
-        spec = load_spec(r["h5"])
-        refs = [("udc", spec["udc"])]
-        cur = spec.get("currents", {}).get("primary")
-        if cur:
-            refs.append(("primary", cur))
-        t, d = read_signals(r["h5"], refs)
-        a1.plot(t, d[spec["udc"]], lw=0.8, label=r["diagram"])
-        if cur:
-            w = t >= t[-1] - 0.06
-            a2.plot(t[w], d[cur][w], lw=0.8, label=r["diagram"])
-    ref = float(load_spec(rows[0]["h5"]).get("udc_ref_v") or 3600.0)
-    a1.axhline(ref, color="k", lw=0.6, ls="--")
-    a1.axhspan(ref * 0.98, ref * 1.02, color="0.9", zorder=0)
-    a1.set_ylabel("u_dc (V)")
-    a1.set_xlabel("t (s)")
-    a1.legend(loc="lower right", fontsize=8)
-    a1.grid(True, alpha=0.3)
-    if title:
-        a1.set_title(title)
-    a2.set_ylabel("primary current (A)")
-    a2.set_xlabel("t (s)")
-    a2.grid(True, alpha=0.3)
-    a2.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def run_compare(diagrams: Sequence[str], scenario: str | None, out_dir: str, seed: int | None = None,
                 overrides: dict[str, Any] | None = None, progress: bool = False,
                 band: float | None = None) -> list[dict[str, Any]]:
     """Run every diagram on ``scenario`` and summarise each (logs in ``out_dir``); ``band``: the
     settling band in place of each diagram's ``metrics`` one."""
-    import blocksim
-    from .metrics import check_band
     if band is not None:
         band = check_band(band)                  # before the runs, not after them
     os.makedirs(out_dir, exist_ok=True)

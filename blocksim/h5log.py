@@ -39,6 +39,7 @@ class H5Log:
         attrs["blocksim_version"] = __version__
         attrs["overrides"] = json.dumps({k: str(v) for k, v in (overrides or {}).items()})
         attrs["metrics"] = json.dumps(getattr(model, "metrics", {}) or {})
+        attrs["plots"] = json.dumps(getattr(model, "plots", {}) or {})
         scen = getattr(model, "scenario", None)
         attrs["scenario"] = json.dumps(scen or {})
         attrs["complete"] = False

@@ -1,15 +1,18 @@
-"""Performance metrics of a logged run: DC-link overshoot, settling time and ripple, current THD,
-power factor, per segment of a scenario.
+"""Signal metrics of a logged run, per segment of a scenario: the tracking of a controlled signal
+(overshoot, settling time, steady fluctuation) and, for electrical signals, THD and power factor.
 
-The metric functions take a time vector and signal samples (numpy arrays) and a time window;
-:func:`compute` reads the ``metrics`` root attribute of an HDF5 log (a JSON string, format in
-``docs/metrics.md``), picks the signals it names and evaluates every metric per segment;
-:func:`format_table` prints the result. Definitions follow the traction-rectifier literature:
+These are generic: which logged signal is the controlled one, its reference, the currents and the
+voltage are named by the diagram's ``metrics:`` section (schema: :mod:`blocksim.metrics_spec`,
+docs/metrics.md), which the log carries as its ``metrics`` root attribute. The metric functions
+take a time vector and samples (numpy arrays) and a time window; :func:`compute` reads the
+attribute, picks the signals it names and evaluates every metric per segment; :func:`format_table`
+prints the result with the labels the section gives. With y the controlled signal and r its
+reference:
 
-* overshoot  σ% = (U_max − U*)/U*·100 and ΔU_max = the signed largest deviation u − U*;
-* settling time: from the disturbance until the moving average of u (one ripple period, centred)
-  enters and stays inside U*·(1 ± band);
-* fluctuation: peak-to-peak of u over whole ripple periods at the end of the window;
+* overshoot  σ% = (y_max − r)/r·100 and Δy_max = the signed largest deviation y − r;
+* settling time: from the disturbance until the moving average of y (one ripple period, centred)
+  enters and stays inside r·(1 ± band);
+* fluctuation: peak-to-peak of y over whole ripple periods at the end of the window;
 * THD = √(Σ_{h=2..H} I_h²)/I_1·100 by FFT over whole fundamental cycles;
 * power factor PF = P/(U_rms·I_rms) over whole fundamental cycles.
 
@@ -19,21 +22,21 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from typing import Any, Sequence
 
+import h5py
 import numpy as np
 
+from . import metrics_spec
+from .metrics_spec import METRICS_DEFAULTS, SpecError, check_metrics, check_plots, signal_refs
+
 __all__ = ["MetricsError", "check_band", "overshoot", "settling_time", "moving_average", "fluctuation", "thd", "power_factor",
-           "load_spec", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute", "format_table",
-           "to_jsonable", "DEFAULTS"]
+           "load_spec", "load_plots", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute",
+           "format_table", "to_jsonable", "DEFAULTS"]
 
-#: Defaults of the optional keys of the ``metrics`` attribute.
-DEFAULTS: dict[str, Any] = {"f_grid_hz": 50.0, "ripple_hz": 100.0, "band": 0.02, "harmonics": 50, "cycles": 10,
-                            "average_s": None}   # None: one ripple period, 1/ripple_hz
+#: Defaults of the optional keys of the ``metrics`` attribute (:data:`blocksim.metrics_spec.METRICS_DEFAULTS`).
+DEFAULTS: dict[str, Any] = METRICS_DEFAULTS
 
-_KNOWN_KEYS = {"udc", "udc_ref_v", "currents", "power_factor", "grid_voltage", "iq", "segments", *DEFAULTS}
-_SEGMENT_KEYS = {"name", "start", "end", "disturbance", "udc_ref_v"}
 _EPS = 1e-9        # relative slack when counting whole periods in a window
 _UNIFORM_RTOL = 1e-6
 
@@ -111,12 +114,12 @@ def _whole_cycles(t: np.ndarray, ys: Sequence[np.ndarray], t0: float, t1: float,
     return out, info
 
 
-# -- DC-link voltage --------------------------------------------------------------------------------
+# -- the controlled signal ----------------------------------------------------------------------------
 
 def overshoot(t: np.ndarray, u: np.ndarray, ref: float, t0: float, t1: float) -> dict[str, float]:
     """Largest deviation of ``u`` from ``ref`` in [t0, t1] (t0 = the disturbance), on the raw samples.
 
-    Returns ``du_max_v``: the signed deviation u − ref of largest magnitude (negative for a dip), in V;
+    Returns ``du_max_v``: the signed deviation u − ref of largest magnitude (negative for a dip), in the unit of u;
     ``du_max_pct``: the same in % of ref; ``sigma_pct``: the overshoot above the reference
     σ% = (max u − ref)/ref·100 (negative when u stays below ref); ``u_max_v``, ``u_min_v``;
     ``t_peak_s``: the time of the largest deviation.
@@ -203,7 +206,7 @@ def fluctuation(t: np.ndarray, u: np.ndarray, t0: float, t1: float, ripple_hz: f
             "start_s": info["start_s"], "end_s": info["end_s"], "resampled": info["resampled"]}
 
 
-# -- grid current and power ---------------------------------------------------------------------------
+# -- current harmonics and power ---------------------------------------------------------------------
 
 def _spectrum(x: np.ndarray, n_cycles: int) -> np.ndarray:
     """Complex amplitudes of the multiples h = 0, 1, 2, ... of the fundamental (peak values; the
@@ -272,173 +275,78 @@ def power_factor(t: np.ndarray, v: np.ndarray, i: np.ndarray, t0: float, t1: flo
 
 # -- the metrics attribute ----------------------------------------------------------------------------
 
-_SIGNAL_RE = re.compile(r"^(?P<name>[^\[\]]+?)(?:\[(?P<col>\d+)\])?$")
+def check_band(band: float) -> float:
+    """``band`` as a float, or :class:`MetricsError` unless 0 < band < 1 (a fraction of the reference)."""
+    try:
+        return metrics_spec.check_band(band)
+    except SpecError as exc:
+        raise MetricsError(exc.message) from None
 
 
 def parse_signal(ref: str) -> tuple[str, int | None]:
-    """``'block/path.port[k]'`` → (``'block/path/port'``, k); the ``[k]`` suffix is optional, and a name
-    already written with slashes only (``'block/port'``) is taken as the dataset path."""
-    m = _SIGNAL_RE.match(ref.strip()) if isinstance(ref, str) else None
-    if not m:
-        raise MetricsError(f"bad signal name {ref!r}: expected 'block/path.port' or 'block/path.port[k]'")
-    name = m.group("name")
-    last = name.rpartition("/")[2]
-    if "." in last:
-        block, _, port = name.rpartition(".")
-        name = f"{block}/{port}"
-    return name, (int(m.group("col")) if m.group("col") is not None else None)
-
-
-def _number(spec: dict, key: str, positive: bool = True) -> float:
-    value = spec[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise MetricsError(f"metrics: '{key}' must be a number, got {value!r}")
-    if positive and value <= 0:
-        raise MetricsError(f"metrics: '{key}' must be positive, got {value!r}")
-    return float(value)
-
-
-def _signal_list(value: Any, key: str) -> list[str]:
-    if isinstance(value, str):
-        value = [value]
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise MetricsError(f"metrics: '{key}' must be a signal name or a list of them, got {value!r}")
-    return list(value)
-
-
-def check_band(band: float) -> float:
-    """``band`` as a float, or :class:`MetricsError` unless 0 < band < 1 (a fraction of U*)."""
+    """``'block/path.port[k]'`` → (``'block/path/port'``, k); see :func:`blocksim.metrics_spec.parse_signal`."""
     try:
-        value = float(band)
-    except (TypeError, ValueError):
-        raise MetricsError(f"the settling band must be a number, got {band!r}") from None
-    if not 0.0 < value < 1.0:
-        raise MetricsError(f"the settling band is a fraction of U*: 0 < band < 1, got {band!r}")
-    return value
+        return metrics_spec.parse_signal(ref)
+    except SpecError as exc:
+        raise MetricsError(exc.message) from None
+
+
+def _read_attr(h5_path: str, name: str) -> Any:
+    """The JSON root attribute ``name`` of the log, parsed; None when the log has none."""
+    with h5py.File(h5_path, "r") as fh:
+        if name not in fh.attrs:
+            return None
+        attr = fh.attrs[name]
+    return attr.decode() if isinstance(attr, bytes) else attr
+
+
+def _parse_json(attr: Any, name: str) -> Any:
+    if not isinstance(attr, str):
+        return attr
+    try:
+        return json.loads(attr)
+    except json.JSONDecodeError as exc:
+        raise MetricsError(f"the '{name}' attribute is not valid JSON: {exc}") from None
 
 
 def load_spec(h5_path: str, attr: Any = None) -> dict[str, Any]:
     """Read and check the ``metrics`` root attribute of ``h5_path`` (or parse ``attr`` when given).
 
-    Returns the spec with defaults filled in: ``currents`` as {label: signal}, ``iq`` as a list,
-    ``segments`` as a (possibly empty) list of {name, start, end (None: the end of the run), disturbance,
-    udc_ref_v}. Raises :class:`MetricsError` for a missing attribute, bad JSON or a bad key.
+    Returns the spec with defaults filled in (:func:`blocksim.metrics_spec.check_metrics`). Raises
+    :class:`MetricsError` for a missing attribute, bad JSON or a bad key.
     """
     if attr is None:
-        import h5py
-        with h5py.File(h5_path, "r") as fh:
-            if "metrics" not in fh.attrs:
-                raise MetricsError("the log has no 'metrics' attribute (its diagram has no metrics: section)")
-            attr = fh.attrs["metrics"]
-    if isinstance(attr, bytes):
-        attr = attr.decode()
-    if isinstance(attr, str):
-        try:
-            spec = json.loads(attr)
-        except json.JSONDecodeError as exc:
-            raise MetricsError(f"the 'metrics' attribute is not valid JSON: {exc}") from None
-    else:
-        spec = attr
+        attr = _read_attr(h5_path, "metrics")
+        if attr is None:
+            raise MetricsError("the log has no 'metrics' attribute (its diagram has no metrics: section)")
+    spec = _parse_json(attr, "metrics")
     if not isinstance(spec, dict):
         raise MetricsError(f"the 'metrics' attribute must be a JSON object, got {type(spec).__name__}")
     if not spec:
         raise MetricsError("the log's 'metrics' attribute is empty (its diagram has no metrics: section)")
-    unknown = sorted(set(spec) - _KNOWN_KEYS)
-    if unknown:
-        raise MetricsError(f"metrics: unknown key(s) {', '.join(map(repr, unknown))} (known: "
-                           f"{', '.join(sorted(_KNOWN_KEYS))})")
-    out: dict[str, Any] = {**DEFAULTS, **spec}
-    for key in ("f_grid_hz", "ripple_hz", "band"):
-        out[key] = _number(out, key)
-    if out["average_s"] is None:
-        out["average_s"] = 1.0 / out["ripple_hz"]
-    out["average_s"] = _number(out, "average_s", positive=False)
-    for key in ("harmonics", "cycles"):
-        v, least = out[key], (2 if key == "harmonics" else 1)
-        if isinstance(v, float) and v.is_integer():
-            v = int(v)                           # an expression evaluated to 10.0
-        if isinstance(v, bool) or not isinstance(v, int) or v < least:
-            raise MetricsError(f"metrics: '{key}' must be an integer >= {least}, got {out[key]!r}")
-        out[key] = v
-    if out.get("udc") is not None:
-        if not isinstance(out["udc"], str):
-            raise MetricsError(f"metrics: 'udc' must be a signal name, got {out['udc']!r}")
-        if "udc_ref_v" not in out:
-            raise MetricsError("metrics: 'udc' is given without 'udc_ref_v' (the DC-link reference in V)")
-    if "udc_ref_v" in out:
-        out["udc_ref_v"] = _number(out, "udc_ref_v")
-    cur = out.get("currents", {})
-    if isinstance(cur, (str, list)):
-        cur = {name: name for name in _signal_list(cur, "currents")}
-    if not isinstance(cur, dict) or not all(isinstance(v, str) for v in cur.values()):
-        raise MetricsError(f"metrics: 'currents' must map labels to signal names, got {cur!r}")
-    out["currents"] = {str(k): v for k, v in cur.items()}
-    pf = out.get("power_factor")
-    if pf is not None and (not isinstance(pf, dict) or set(pf) != {"voltage", "current"}
-                           or not all(isinstance(v, str) for v in pf.values())):
-        raise MetricsError(f"metrics: 'power_factor' must be {{\"voltage\": SIGNAL, \"current\": SIGNAL}}, got {pf!r}")
-    if out.get("grid_voltage") is not None and not isinstance(out["grid_voltage"], str):
-        raise MetricsError(f"metrics: 'grid_voltage' must be a signal name, got {out['grid_voltage']!r}")
-    out["iq"] = _signal_list(out.get("iq", []), "iq")
-    out["segments"] = _segments(out.get("segments") or [])
-    for _, ref in signal_refs(out):
-        parse_signal(ref)
-    return out
+    try:
+        return check_metrics(spec)
+    except SpecError as exc:
+        raise MetricsError(f"metrics: {exc.message}") from None
 
 
-def _segments(raw: Any) -> list[dict[str, Any]]:
-    if not isinstance(raw, list):
-        raise MetricsError(f"metrics: 'segments' must be a list, got {raw!r}")
-    segs = []
-    for k, s in enumerate(raw):
-        if not isinstance(s, dict) or "start" not in s:
-            raise MetricsError(f"metrics: segment {k + 1} must be an object with at least 'start', got {s!r}")
-        bad = sorted(set(s) - _SEGMENT_KEYS)
-        if bad:
-            raise MetricsError(f"metrics: segment {k + 1}: unknown key(s) {', '.join(map(repr, bad))} "
-                               f"(known: {', '.join(sorted(_SEGMENT_KEYS))})")
-        name = str(s.get("name", f"segment {k + 1}"))
-        seg = {"name": name, "start": _number(s, "start", positive=False)}
-        nxt = raw[k + 1].get("start") if k + 1 < len(raw) and isinstance(raw[k + 1], dict) else None
-        seg["end"] = _number(s, "end", positive=False) if s.get("end") is not None else \
-            (float(nxt) if isinstance(nxt, (int, float)) else None)
-        seg["disturbance"] = _number(s, "disturbance", positive=False) if s.get("disturbance") is not None \
-            else seg["start"]
-        seg["udc_ref_v"] = _number(s, "udc_ref_v") if s.get("udc_ref_v") is not None else None
-        if seg["end"] is not None and seg["end"] <= seg["start"]:
-            raise MetricsError(f"metrics: segment '{name}' ends at {seg['end']:g} s, not after its start "
-                               f"{seg['start']:g} s")
-        if seg["disturbance"] < seg["start"] or (seg["end"] is not None and seg["disturbance"] >= seg["end"]):
-            raise MetricsError(f"metrics: segment '{name}': the disturbance at {seg['disturbance']:g} s is outside "
-                               f"the segment")
-        segs.append(seg)
-    return segs
-
-
-def signal_refs(spec: dict[str, Any]) -> list[tuple[str, str]]:
-    """Every (key, signal name) the spec names, e.g. ('currents.primary', 'xfmr.i_primary')."""
-    refs: list[tuple[str, str]] = []
-    if spec.get("udc"):
-        refs.append(("udc", spec["udc"]))
-    refs += [(f"currents.{k}", v) for k, v in spec.get("currents", {}).items()]
-    if spec.get("power_factor"):
-        refs += [(f"power_factor.{k}", spec["power_factor"][k]) for k in ("voltage", "current")]
-    if spec.get("grid_voltage"):
-        refs.append(("grid_voltage", spec["grid_voltage"]))
-    refs += [(f"iq[{k}]", v) for k, v in enumerate(spec.get("iq", []))]
-    return refs
+def load_plots(h5_path: str) -> dict[str, Any]:
+    """The checked plot views of the log's ``plots`` root attribute ({} when it has none);
+    :class:`MetricsError` for bad JSON or a bad view."""
+    attr = _read_attr(h5_path, "plots")
+    views = _parse_json(attr, "plots") if attr is not None else {}
+    try:
+        return check_plots(views or {})
+    except SpecError as exc:
+        raise MetricsError(f"plots: {exc.message}") from None
 
 
 def has_metrics(h5_path: str) -> bool:
     """Whether the log carries a non-empty ``metrics`` root attribute (h5log writes ``'{}'`` for a
     diagram without a ``metrics:`` section; that counts as none)."""
-    import h5py
-    with h5py.File(h5_path, "r") as fh:
-        if "metrics" not in fh.attrs:
-            return False
-        attr = fh.attrs["metrics"]
-    if isinstance(attr, bytes):
-        attr = attr.decode()
+    attr = _read_attr(h5_path, "metrics")
+    if attr is None:
+        return False
     return not (isinstance(attr, str) and attr.strip() in ("", "{}", "null"))
 
 
@@ -447,7 +355,6 @@ def read_signals(h5_path: str, refs: Sequence[tuple[str, str]]) -> tuple[np.ndar
 
     ``refs`` are (key, signal name) pairs as :func:`signal_refs` gives; the key only labels errors.
     """
-    import h5py
     out: dict[str, np.ndarray] = {}
     with h5py.File(h5_path, "r") as fh:
         if "time" not in fh:
@@ -491,10 +398,10 @@ def _evaluate(time: np.ndarray, sig: dict[str, np.ndarray], spec: dict[str, Any]
     the segment ends the log)."""
     dt = float(np.median(np.diff(time))) if time.size > 1 else 0.0
     t1 = end if at_log_end else end - 0.5 * dt
-    f1, cycles = spec["f_grid_hz"], spec["cycles"]
+    f1, cycles = spec["fundamental_hz"], spec["cycles"]
     ss0 = max(start, dist, end - cycles / f1)  # steady state: the last cycles, after the disturbance
     row: dict[str, Any] = {"segment": name, "start_s": start, "end_s": end, "disturbance_s": dist,
-                           "udc": None, "thd": {}, "power_factor": None, "notes": []}
+                           "tracking": None, "thd": {}, "power_factor": None, "notes": []}
 
     def where(metric: str):
         return f"segment '{name}' ({start:g} to {end:g} s), {metric}"
@@ -508,9 +415,10 @@ def _evaluate(time: np.ndarray, sig: dict[str, np.ndarray], spec: dict[str, Any]
             row["notes"].append(f"{metric}: not computed: {exc}")
             return None
 
-    if spec.get("udc"):
-        u = sig[spec["udc"]]
-        row["udc"] = {"signal": spec["udc"], "ref_v": ref, "band": spec["band"], "average_s": spec["average_s"],
+    if spec["signal"]:
+        u = sig[spec["signal"]]
+        row["tracking"] = {"signal": spec["signal"], "reference": ref, "band": spec["band"],
+                           "average_s": spec["average_s"], "labels": spec["labels"],
                       "overshoot": attempt("overshoot", lambda: overshoot(time, u, ref, dist, t1)),
                       "settling_time_s": attempt("settling time", lambda: settling_time(
                           time, u, ref, dist, t1, spec["band"], spec["average_s"])),
@@ -533,25 +441,25 @@ def _evaluate(time: np.ndarray, sig: dict[str, np.ndarray], spec: dict[str, Any]
 def compute(h5_path: str, segments: bool = True, band: float | None = None) -> list[dict[str, Any]]:
     """Evaluate the metrics the log's ``metrics`` attribute asks for.
 
-    ``band`` (a fraction of U*, 0 < band < 1) replaces the attribute's settling band, as
+    ``band`` (a fraction of the reference, 0 < band < 1) replaces the attribute's settling band, as
     ``blocksim metrics --band`` does; None keeps it.
 
     Returns one row per segment (when ``segments`` and the attribute lists some) followed by a row for
     the whole run (disturbance at its start). Transient metrics (overshoot, settling time) run from the
     segment's disturbance to its end; steady-state ones (fluctuation, THD, PF) over the last ``cycles``
     fundamental cycles of the segment that follow the disturbance. Row keys: ``segment``, ``start_s``,
-    ``end_s``, ``disturbance_s``, ``udc`` (None or {signal, ref_v, band, average_s, overshoot,
-    settling_time_s, fluctuation}), ``thd`` ({label: thd() result + signal}), ``power_factor`` (None or
+    ``end_s``, ``disturbance_s``, ``tracking`` (None or {signal, reference, band, average_s, labels,
+    overshoot, settling_time_s, fluctuation}), ``thd`` ({label: thd() result + signal}), ``power_factor`` (None or
     power_factor() result + voltage, current), ``notes``.
     """
     spec = load_spec(h5_path)
     if band is not None:
         spec["band"] = check_band(band)
-    time, sig = read_signals(h5_path, [r for r in signal_refs(spec) if not r[0].startswith(("iq", "grid_voltage"))])
+    time, sig = read_signals(h5_path, [r for r in signal_refs(spec) if r[0] not in ("reference_signal", "hold")])
     if time.size < 2:
         raise MetricsError(f"the log holds {time.size} sample(s)")
     t_first, t_last = float(time[0]), float(time[-1])
-    ref = spec.get("udc_ref_v")
+    ref = spec["reference"]
     rows = []
     if segments:
         for seg in spec["segments"]:
@@ -564,7 +472,7 @@ def compute(h5_path: str, segments: bool = True, band: float | None = None) -> l
                 notes.append(f"the log ends at {t_last:g} s, before the segment's end {end:g} s")
                 end = t_last
             row = _evaluate(time, sig, spec, seg["name"], seg["start"], end, seg["disturbance"],
-                            seg["udc_ref_v"] or ref, end >= t_last - 1e-12)
+                            seg["reference"] or ref, end >= t_last - 1e-12)
             row["notes"] = notes + row["notes"]
             rows.append(row)
     rows.append(_evaluate(time, sig, spec, "whole run", t_first, t_last, t_first, ref, True))
@@ -600,19 +508,22 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
     add("window", "s", lambda r: f"{r['start_s']:g}-{r['end_s']:g}")
     add("disturbance", "s", lambda r: f"{r['disturbance_s']:g}")
-    u0 = next((r["udc"] for r in rows if r["udc"]), None)
+    u0 = next((r["tracking"] for r in rows if r["tracking"]), None)
     if u0:
         band = f"{u0['band'] * 100:g} %"
         avg = f"{u0['average_s'] * 1e3:g} ms avg"
-        add("u_dc reference U*", "V", lambda r: _fmt(r["udc"]["ref_v"], 6))
-        add("u_dc mean (steady state)", "V", lambda r: _fmt(r["udc"]["fluctuation"]["mean_v"], 6))
-        add("max deviation dU_max (signed)", "V", lambda r: _fmt(r["udc"]["overshoot"]["du_max_v"]))
-        add("max deviation dU_max (signed)", "%", lambda r: _fmt(r["udc"]["overshoot"]["du_max_pct"], 3))
-        add("overshoot sigma (U_max-U*)/U*", "%", lambda r: _fmt(r["udc"]["overshoot"]["sigma_pct"], 3))
-        add(f"settling time (+-{band}, {avg})", "s", lambda r: _fmt(r["udc"]["settling_time_s"]))
-        add("fluctuation dU_pp", "V", lambda r: _fmt(r["udc"]["fluctuation"]["pp_v"]))
-        add("fluctuation dU_pp / U*", "%", lambda r: _fmt(r["udc"]["fluctuation"]["pp_pct"], 3))
-        add("ripple periods used", "-", lambda r: str(r["udc"]["fluctuation"]["periods"]))
+        lab = u0["labels"]
+        y, sym, ref, unit = lab["signal"], lab["symbol"], lab["reference"], lab["unit"] or "-"
+        add(f"{y} reference {ref}", unit, lambda r: _fmt(r["tracking"]["reference"], 6))
+        add(f"{y} mean (steady state)", unit, lambda r: _fmt(r["tracking"]["fluctuation"]["mean_v"], 6))
+        add(f"max deviation d{sym}_max (signed)", unit, lambda r: _fmt(r["tracking"]["overshoot"]["du_max_v"]))
+        add(f"max deviation d{sym}_max (signed)", "%", lambda r: _fmt(r["tracking"]["overshoot"]["du_max_pct"], 3))
+        add(f"overshoot sigma ({sym}_max-{ref})/{ref}", "%",
+            lambda r: _fmt(r["tracking"]["overshoot"]["sigma_pct"], 3))
+        add(f"settling time (+-{band}, {avg})", "s", lambda r: _fmt(r["tracking"]["settling_time_s"]))
+        add(f"fluctuation d{sym}_pp", unit, lambda r: _fmt(r["tracking"]["fluctuation"]["pp_v"]))
+        add(f"fluctuation d{sym}_pp / {ref}", "%", lambda r: _fmt(r["tracking"]["fluctuation"]["pp_pct"], 3))
+        add("ripple periods used", "-", lambda r: str(r["tracking"]["fluctuation"]["periods"]))
     labels = list(dict.fromkeys(k for r in rows for k in r["thd"]))
     for label in labels:
         add(f"THD {label}", "%", lambda r, k=label: _fmt(r["thd"][k]["thd_pct"], 4))

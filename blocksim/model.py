@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from . import registry
+from . import metrics_spec, registry
 from .block import Block, ParamError, coerce_values
 from .errors import DiagramError, Location
 from .expr import ExpressionError, evaluate
@@ -22,7 +22,7 @@ from .yamlio import MarkedDict, key_loc, load_yaml_file, load_yaml_text, loc_of,
 
 FORMAT_VERSIONS = (1,)
 TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
-            "ports", "imports", "seed", "scenario", "metrics", "training", "environment")
+            "ports", "imports", "seed", "scenario", "metrics", "plots", "training", "environment")
 SCENARIO_KEYS = ("blocksim_scenario", "name", "description", "stop_time", "parameters", "segments", "metrics",
                  "seed", "random")
 RANDOM_KINDS = ("uniform", "choice")
@@ -111,6 +111,7 @@ class Model:
     top_ports: SubsystemPorts | None
     loc: Location
     metrics: dict[str, Any] = field(default_factory=dict)     # the 'metrics' section, scenario merged
+    plots: dict[str, Any] = field(default_factory=dict)       # the 'plots' section (blocksim.metrics_spec)
     scenario: dict[str, Any] | None = None                    # name, file, description of the scenario
     overrides: dict[str, Any] = field(default_factory=dict)   # the overrides given to load(), used by compile()
     sections: dict[str, Any] = field(default_factory=dict)    # 'training' and 'environment', as parsed (with locations)
@@ -271,38 +272,19 @@ def _parse_segments(raw: Any, parent: Any, key: str, names: dict[str, Any], top:
     return out
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
-    return value
-
-
 def _parse_metrics(root: MarkedDict, scenario: dict[str, Any] | None, names: dict[str, Any],
                    top: Location) -> dict[str, Any]:
-    """The diagram's ``metrics`` section (signal names and options for ``blocksim metrics``), with
-    the scenario's ``metrics`` entries and ``segments`` on top. Numbers may be expressions."""
-    out: dict[str, Any] = {}
-    sources = [(root.get("metrics", {}), root, top)]
+    """The diagram's ``metrics`` section (blocksim.metrics_spec), with the scenario's ``metrics``
+    entries and ``segments`` on top. Numbers may be expressions."""
+    sections = [_mapping(root.get("metrics", {}), root, "metrics", top)]
+    segments = segments_loc = None
     if scenario is not None:
-        sources.append((scenario["data"].get("metrics", {}), scenario["data"], scenario["loc"]))
-    for raw, parent, loc in sources:
-        section = _mapping(raw, parent, "metrics", loc)
-        for key, value in section.items():
-            vloc = value_loc(section, key, loc)
-            if key == "segments":
-                out[key] = _parse_segments(value, section, key, names, vloc)
-            elif isinstance(value, str) and key.endswith(("_v", "_hz", "_s")) or key in ("band", "harmonics",
-                                                                                           "cycles"):
-                out[key] = _resolve(value, names, vloc, f"metrics '{key}'")
-            else:
-                out[key] = _plain(value)
-    if scenario is not None and "segments" in scenario["data"]:
         data = scenario["data"]
-        out["segments"] = _parse_segments(data["segments"], data, "segments", names,
-                                          value_loc(data, "segments", scenario["loc"]))
-    return out
+        sections.append(_mapping(data.get("metrics", {}), data, "metrics", scenario["loc"]))
+        if "segments" in data:
+            segments_loc = value_loc(data, "segments", scenario["loc"])
+            segments = _parse_segments(data["segments"], data, "segments", names, segments_loc)
+    return metrics_spec.parse_metrics(sections, names, segments, segments_loc)
 
 
 def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, base_dir: str | None = None,
@@ -351,6 +333,7 @@ def _build(data: Any, text: str, file: str, overrides: dict[str, Any] | None, ba
                   texts=texts, solver=solver, log=log, seed=int(seed), scope=scope, blocks=builder.blocks,
                   connections=builder.connections, subsystems=builder.ports, top_ports=top_ports,
                   loc=top, metrics=metrics,
+                  plots=metrics_spec.parse_plots(_mapping(root.get("plots", {}), root, "plots", top), top_values),
                   scenario=None if scen is None else {k: scen[k] for k in ("name", "file", "description", "seed",
                                                                            "random")})
     _evaluate_blocks(model, overrides or {})   # every parameter error is reported at load time

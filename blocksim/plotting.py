@@ -1,8 +1,10 @@
-"""Waveform plots (PNG) from HDF5 logs, and diagram drawings (SVG/PNG/DOT) with rates coloured."""
+"""Waveform plots (PNG) from HDF5 logs (signals, the plot views a diagram declares, the comparison
+figure), and diagram drawings (SVG/PNG/DOT) with rates coloured."""
 from __future__ import annotations
 
 import shutil
 import subprocess
+from typing import Any, Sequence
 
 import h5py
 import matplotlib
@@ -13,6 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 
 from .h5log import read_log  # noqa: E402
+from .metrics import MetricsError, has_metrics, load_plots, load_spec, moving_average, read_signals  # noqa: E402
+from .metrics_spec import view_signals  # noqa: E402
 
 
 def _time_window(time: np.ndarray, start: float | None, end: float | None) -> np.ndarray:
@@ -55,102 +59,136 @@ def plot_signals(h5_path: str, signals: list[str], out_png: str, title: str | No
     return out_png
 
 
-#: Plot presets of :func:`plot_preset`; their signals come from the log's ``metrics`` attribute.
-PRESETS = {"grid": "grid voltage and primary current; u_dc with its reference and the settling band",
-           "iq": "the q-axis currents listed in the metrics attribute's 'iq'"}
-
-
-def _mark_disturbances(axes, spec: dict, t0: float, t1: float) -> None:
-    for seg in spec.get("segments", []):
+def _mark_disturbances(axes, spec: dict | None, t0: float, t1: float) -> None:
+    for seg in (spec or {}).get("segments", []):
         d = seg["disturbance"]
         if t0 <= d <= t1 and d > t0:
             for ax in axes:
                 ax.axvline(d, color="#888888", lw=0.8, ls=":")
 
 
+def _draw_lines(ax, axis: dict, t: np.ndarray, sel: np.ndarray, sig: dict[str, np.ndarray]) -> None:
+    for line in axis["signals"]:
+        ax.plot(t, sig[line["signal"]][sel] * axis["scale"], lw=line["width"], color=line["color"],
+                label=line["label"])
+
+
+def _draw_tracking(ax, spec: dict, t: np.ndarray, sel: np.ndarray, sig: dict[str, np.ndarray]) -> None:
+    """The metrics section's controlled signal's moving average (when it is logged over the window),
+    its reference and ±band."""
+    ref, band, lab = spec["reference"], spec["band"], spec["labels"]
+    y = sig.get(spec["signal"])
+    if y is not None and t.size > 1 and spec["average_s"] > 0:
+        try:
+            ta, ya = moving_average(t, y[sel], spec["average_s"])
+            ax.plot(ta, ya, lw=1.0, color="#111111", label=f"{spec['average_s'] * 1e3:g} ms average")
+        except MetricsError:
+            pass                     # a window shorter than the average, or a non-uniform log: no average
+    unit = f" {lab['unit']}" if lab["unit"] else ""
+    ax.axhline(ref, color="#555555", ls="--", lw=0.9, label=f"{lab['reference']} = {ref:g}{unit}")
+    for s in (1 - band, 1 + band):
+        ax.axhline(ref * s, color="#999999", ls=":", lw=0.9)
+    ax.axhspan(ref * (1 - band), ref * (1 + band), color="#cccccc", alpha=0.25, label=f"±{band * 100:g} % band")
+
+
+def _ylabel(ax, text: str, color: str | None) -> None:
+    if color is None:
+        ax.set_ylabel(text)
+    else:
+        ax.set_ylabel(text, color=color)
+
+
 def plot_preset(h5_path: str, preset: str, out_png: str, start: float | None = None, end: float | None = None,
                 title: str | None = None) -> str:
-    """A standard figure of a traction-rectifier run, its signals named by the ``metrics`` attribute.
-
-    ``grid``: top, the grid voltage (kV, left axis; ``grid_voltage``, else ``power_factor.voltage``) and
-    the primary current (A, right axis; ``currents.primary``, else ``power_factor.current``, else the first
-    of ``currents``); bottom, u_dc (V) with its centred moving average, the reference ``udc_ref_v`` and the
-    ±``band`` lines. ``iq``: the signals of ``iq`` in one panel. Dotted lines mark the segments'
-    disturbances. Raises :class:`blocksim.metrics.MetricsError` for a missing attribute, key or signal.
+    """The plot view ``preset`` that the log's diagram declares in its ``plots:`` section
+    (docs/metrics.md, "Plot views"): one panel per entry, each with its signals (scaled), an
+    optional right-hand axis, and, for a ``tracking`` panel, the metrics section's reference, band
+    and moving average; dotted lines mark the metrics segments' disturbances. ``start``/``end``
+    limit the time window (s). Raises :class:`blocksim.metrics.MetricsError` for an unknown view, a
+    bad section or a signal the log lacks.
     """
-    from .metrics import MetricsError, load_spec, moving_average, read_signals
-    if preset not in PRESETS:
-        raise MetricsError(f"unknown plot preset '{preset}' (presets: {', '.join(PRESETS)})")
-    spec = load_spec(h5_path)
+    views = load_plots(h5_path)
+    if preset not in views:
+        have = ", ".join(views) or "none: its diagram has no plots: section"
+        raise MetricsError(f"the log declares no plot view '{preset}' (views: {have})")
+    view = views[preset]
+    spec = load_spec(h5_path) if has_metrics(h5_path) else None
+    if spec is None and any(p["tracking"] for p in view["panels"]):
+        raise MetricsError(f"plot view '{preset}' has a tracking panel, but the log has no metrics section")
+    names = view_signals(view)
+    if spec is not None and spec["signal"] and any(p["tracking"] for p in view["panels"]):
+        names.append(spec["signal"])
+    time, sig = read_signals(h5_path, [(f"plots.{preset}", n) for n in names])
+    try:
+        sel = _time_window(time, start, end)
+    except KeyError as exc:
+        raise MetricsError(exc.args[0]) from None
+    t = time[sel]
     with h5py.File(h5_path, "r") as fh:
         name = fh.attrs.get("diagram_name", "")
-    suptitle = title or f"{name}  ({h5_path})"
-    if preset == "grid":
-        pf = spec.get("power_factor") or {}
-        volt = spec.get("grid_voltage") or pf.get("voltage")
-        cur = spec["currents"].get("primary") or pf.get("current") or next(iter(spec["currents"].values()), None)
-        missing = [k for k, v in (("grid_voltage (or power_factor.voltage)", volt),
-                                  ("currents.primary (or power_factor.current)", cur),
-                                  ("udc", spec.get("udc"))) if not v]
-        if missing:
-            raise MetricsError(f"plot preset 'grid' needs {', '.join(missing)} in the metrics attribute")
-        time, sig = read_signals(h5_path, [("grid voltage", volt), ("primary current", cur), ("udc", spec["udc"])])
-        try:
-            sel = _time_window(time, start, end)
-        except KeyError as exc:
-            raise MetricsError(exc.args[0]) from None
-        t = time[sel]
-        fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(9, 6.2))
-        top.plot(t, sig[volt][sel] / 1e3, lw=0.9, color="#1f77b4", label=f"grid voltage {volt}")
-        top.set_ylabel("grid voltage [kV]", color="#1f77b4")
-        right = top.twinx()
-        right.plot(t, sig[cur][sel], lw=0.9, color="#d62728", label=f"primary current {cur}")
-        right.set_ylabel("primary current [A]", color="#d62728")
-        h1, l1 = top.get_legend_handles_labels()
-        h2, l2 = right.get_legend_handles_labels()
-        top.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=7)
-        top.grid(True, alpha=0.3)
-        ref, band = spec["udc_ref_v"], spec["band"]
-        u = sig[spec["udc"]]
-        bottom.plot(t, u[sel], lw=0.8, color="#2ca02c", label=f"u_dc {spec['udc']}")
-        if t.size > 1 and spec["average_s"] > 0:
-            try:
-                ta, ua = moving_average(t, u[sel], spec["average_s"])
-                bottom.plot(ta, ua, lw=1.0, color="#111111", label=f"{spec['average_s'] * 1e3:g} ms average")
-            except MetricsError:
-                pass                     # a window shorter than the average, or a non-uniform log: no average
-        bottom.axhline(ref, color="#555555", ls="--", lw=0.9, label=f"U* = {ref:g} V")
-        for s in (1 - band, 1 + band):
-            bottom.axhline(ref * s, color="#999999", ls=":", lw=0.9)
-        bottom.axhspan(ref * (1 - band), ref * (1 + band), color="#cccccc", alpha=0.25,
-                       label=f"±{band * 100:g} % band")
-        bottom.set_ylabel("u_dc [V]")
-        bottom.legend(loc="lower right", fontsize=7)
-        bottom.grid(True, alpha=0.3)
-        bottom.set_xlabel("time [s]")
-        _mark_disturbances([top, bottom], spec, float(t[0]), float(t[-1]))
-    else:
-        if not spec["iq"]:
-            raise MetricsError("plot preset 'iq' needs a non-empty 'iq' list in the metrics attribute")
-        time, sig = read_signals(h5_path, [(f"iq[{k}]", s) for k, s in enumerate(spec["iq"])])
-        try:
-            sel = _time_window(time, start, end)
-        except KeyError as exc:
-            raise MetricsError(exc.args[0]) from None
-        t = time[sel]
-        fig, ax = plt.subplots(1, 1, figsize=(9, 3.6))
-        for s in spec["iq"]:
-            ax.plot(t, sig[s][sel], lw=0.9, label=s)
-        ax.set_ylabel("q-axis current [A]")
-        ax.set_xlabel("time [s]")
-        ax.legend(loc="upper right", fontsize=7)
+    fig, axes = plt.subplots(len(view["panels"]), 1, sharex=True, figsize=(9, view["height"]), squeeze=False)
+    for ax, panel in zip(axes[:, 0], view["panels"]):
+        _draw_lines(ax, panel, t, sel, sig)
+        if panel["tracking"]:
+            _draw_tracking(ax, spec, t, sel, sig)
+        handles, labels = ax.get_legend_handles_labels()
+        if panel["right"]:
+            right = ax.twinx()
+            _draw_lines(right, panel["right"], t, sel, sig)
+            _ylabel(right, panel["right"]["ylabel"], panel["right"]["signals"][0]["color"])
+            h2, l2 = right.get_legend_handles_labels()
+            handles, labels = handles + h2, labels + l2
+        # with two axes the colour of each axis' first line tells which axis a line belongs to
+        _ylabel(ax, panel["ylabel"], panel["signals"][0]["color"] if panel["right"] else None)
+        ax.legend(handles, labels, loc=panel["legend"], fontsize=7)
         ax.grid(True, alpha=0.3)
-        _mark_disturbances([ax], spec, float(t[0]), float(t[-1]))
-    fig.suptitle(suptitle, fontsize=9)
+    axes[-1, 0].set_xlabel("time [s]")
+    _mark_disturbances(list(axes[:, 0]), spec, float(t[0]), float(t[-1]))
+    fig.suptitle(title or f"{name}  ({h5_path})", fontsize=9)
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return out_png
+
+
+def plot_compare(rows: Sequence[dict[str, Any]], path: str, title: str = "") -> None:
+    """``blocksim compare``'s figure: every log's controlled signal with the first log's reference and
+    settling band (top), and their first current over its last three fundamental cycles (bottom,
+    when the metrics section names currents);
+    ``rows`` as :func:`blocksim.compare.run_compare` returns them."""
+    first = load_spec(rows[0]["h5"])
+    current = next(iter(first["currents"]), "")
+    fig, axes = plt.subplots(2 if current else 1, 1, figsize=(9, 6.5 if current else 3.6), squeeze=False)
+    a1, a2 = axes[0, 0], axes[-1, 0] if current else None
+    for r in rows:
+        spec = load_spec(r["h5"])
+        refs = [("signal", spec["signal"])]
+        cur = next(iter(spec["currents"].values()), None)
+        if cur:
+            refs.append(("current", cur))
+        t, d = read_signals(r["h5"], refs)
+        a1.plot(t, d[spec["signal"]], lw=0.8, label=r["diagram"])
+        if cur and a2 is not None:
+            w = t >= t[-1] - 3 / spec["fundamental_hz"]
+            a2.plot(t[w], d[cur][w], lw=0.8, label=r["diagram"])
+    ref, band, lab = first["reference"], first["band"], first["labels"]
+    unit = f" ({lab['unit']})" if lab["unit"] else ""
+    a1.axhline(ref, color="k", lw=0.6, ls="--")
+    a1.axhspan(ref * (1 - band), ref * (1 + band), color="0.9", zorder=0)
+    a1.set_ylabel(f"{lab['signal']}{unit}")
+    a1.set_xlabel("t (s)")
+    a1.legend(loc="lower right", fontsize=8)
+    a1.grid(True, alpha=0.3)
+    if title:
+        a1.set_title(title)
+    if a2 is not None:
+        a2.set_ylabel(f"{current} current (A)")
+        a2.set_xlabel("t (s)")
+        a2.grid(True, alpha=0.3)
+        a2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 RATE_COLOURS = {"continuous": "#4c9be8", "constant": "#bbbbbb"}

@@ -29,3 +29,28 @@ log:
   file: runs/{name}.h5
   signals: [ref.y, motor.speed, motor/current.y, ctrl.u]
   decimation: 10
+metrics:                       # what blocksim metrics/compare measure (docs/metrics.md)
+  signal: motor.speed          # the controlled signal
+  reference: speed_ref_rad_s   # its set-point after the step
+  reference_signal: ref.y      # the step itself: compare's peak deviation and IAE follow it
+  fundamental_hz: 10           # no periodic signal here: the steady-state window is the last
+  ripple_hz: 10                #   `cycles` periods of 0.1 s, in whole periods of 0.1 s
+  cycles: 2
+  average_s: 0                 # no ripple to average out: settle on the raw samples
+  segments:
+    - {name: speed step, start: 0.0, end: 1.0, disturbance: 0.1}
+    - {name: load step, start: 1.0, end: 2.0, disturbance: 1.0}
+  labels: {signal: speed, symbol: w, reference: w*, unit: rad/s}
+plots:                         # blocksim plot LOG --preset NAME
+  speed:
+    description: speed with its reference and settling band; armature current and voltage
+    panels:
+      - signals: [motor.speed, {signal: ref.y, label: reference ref.y}]
+        tracking: true
+        ylabel: speed [rad/s]
+        legend: lower right
+      - signals: [{signal: motor/current.y, label: armature current, color: "#d62728"}]
+        ylabel: armature current [A]
+        right:
+          signals: [{signal: ctrl.u, label: armature voltage, color: "#1f77b4"}]
+          ylabel: armature voltage [V]

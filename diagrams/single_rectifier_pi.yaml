@@ -115,10 +115,34 @@ log:
   decimation: 5
   signals: [cat.u, cat.u_rms_kv, xf.i_primary, xf.i, dc.udc, seq.udc_ref_v, seq.state, seq.hold, ca.id, ca.iq,
             vloop.id_ref, pll.omega, p_load.y, train.speed_kmh]
-metrics:
-  udc: dc.udc
-  udc_ref_v: udc_ref_v
+metrics:                              # what blocksim metrics/compare measure (docs/metrics.md)
+  signal: dc.udc                      # the controlled signal: the DC-link voltage
+  reference: udc_ref_v                # its set-point U*, V
+  reference_signal: seq.udc_ref_v     # U*(t) with the sequencer's restart ramp: compare's peak deviation and IAE
+  hold: seq.hold                      # pulses blocked (neutral section, pre-charge): left out of them
+  fundamental_hz: 50
+  ripple_hz: 100                      # the single-phase rectifier's 2f ripple
   currents: {primary: xf.i_primary, winding 1: xf.i}
   power_factor: {voltage: cat.u, current: xf.i_primary}
-  grid_voltage: cat.u
-  iq: [ca.iq]
+  labels: {signal: u_dc, symbol: U, reference: U*, unit: V}
+plots:                                # blocksim plot LOG --preset NAME
+  grid:
+    description: grid voltage and primary current; u_dc with its reference and the settling band
+    height: 6.2
+    panels:
+      - signals: [{signal: cat.u, label: "grid voltage {signal}", color: "#1f77b4"}]
+        scale: 1.0e-3
+        ylabel: grid voltage [kV]
+        right:
+          signals: [{signal: xf.i_primary, label: "primary current {signal}", color: "#d62728"}]
+          ylabel: primary current [A]
+      - signals: [{signal: dc.udc, label: "u_dc {signal}", color: "#2ca02c", width: 0.8}]
+        tracking: true
+        ylabel: u_dc [V]
+        legend: lower right
+  iq:
+    description: the converters' q-axis currents
+    height: 3.6
+    panels:
+      - signals: [ca.iq]
+        ylabel: q-axis current [A]

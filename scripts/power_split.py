@@ -68,7 +68,7 @@ def main() -> int:
     freqs = np.fft.rfftfreq(err.size, t[1] - t[0])
     print(f"{os.path.basename(args.diagram)} on {args.scenario} (seed {args.seed}), {args.window[0]:g}-{args.window[1]:g} s"
           + (", averaged bridges" if args.averaged else ""))
-    print(f"  peak |u_dc - U*| {row['peak_dev_v']:.4g} V, IAE {row['iae_vs']:.4g} V.s (the whole run, as blocksim compare)")
+    print(f"  peak |u_dc - U*| {row['peak_dev']:.4g} V, IAE {row['iae']:.4g} V.s (the whole run, as blocksim compare)")
     print("  mean i_d, i_d1 (A): {ca/id:.2f} / {cb/id:.2f};  mean i_q, i_q1 (A): {ca/iq:.2f} / {cb/iq:.2f}".format(**means))
     print("  u_dc - U* amplitude (V): " + ", ".join(f"{f_hz} Hz {spectrum[np.argmin(np.abs(freqs - f_hz))]:.2f}"
                                                     for f_hz in FREQS_HZ))

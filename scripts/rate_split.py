@@ -63,7 +63,8 @@ def iq_amplitudes(h5_path: str, window_s: tuple[float, float] = (1.0, 3.0),
 
 
 def main() -> int:
-    from blocksim.compare import COLUMNS, run_compare
+    from blocksim.compare import columns, run_compare
+    from blocksim.metrics_spec import check_metrics
     from cli import set_overrides
     from run_dir import diagram_variant
     from scan_warm_start import gains, policy_file
@@ -81,10 +82,12 @@ def main() -> int:
         policy_file(gains(4.0), policy, DIAGRAM)
     sets = {**set_overrides(args.set), "agent.policy": os.path.abspath(policy)}
     import blocksim
-    blocksim.load(DIAGRAM, sets).evaluate()          # a bad --set fails here, before the table starts
+    model = blocksim.load(DIAGRAM, sets)
+    model.evaluate()                                 # a bad --set fails here, before the table starts
+    spec = check_metrics(model.metrics)
     with open(DIAGRAM, encoding="utf-8") as fh:
         text = fh.read()
-    cols = COLUMNS[1:]
+    cols = columns(spec["labels"], next(iter(spec["currents"]), ""))[1:]
     iq_heads = ["i_q 100 Hz (A)", "i_q 200 Hz (A)"]
 
     def print_row(name: str, row: dict) -> None:

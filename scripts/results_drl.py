@@ -138,8 +138,8 @@ def main() -> int:
     parts.append("Not named by the issue, and not used for any choice: the scenarios of "
                  "[results-pi.md](results-pi.md) that the sections above do not show (power_table asks for "
                  "more than the power unit can take, see there). PI / DRL, the DRL's better figure in bold:\n")
-    shown = [("peak_dev_v", "peak \\|u_dc − U*\\| (V)"), ("iae_vs", "IAE (V·s)"), ("sigma_pct", "σ max (%)"),
-             ("pp_v", "ΔU_pp (V)"), ("thd_primary_pct", "THD (%)")]
+    shown = [("peak_dev", "peak \\|u_dc − U*\\| (V)"), ("iae", "IAE (V·s)"), ("sigma_pct", "σ max (%)"),
+             ("pp", "ΔU_pp (V)"), ("thd_pct", "THD (%)")]
     other_rows = ["| scenario | " + " | ".join(h for _k, h in shown) + " |", "|---|" + "---|" * len(shown)]
     for scen in OTHER_SCENARIOS:
         cmd = ["blocksim", "compare", "diagrams/dual_rectifier_pi.yaml", "diagrams/dual_rectifier_drl.yaml",

@@ -77,7 +77,7 @@ def summary(name: str, scenarios: list[str]) -> str:
         rows = metrics.compute(os.path.join(REPO, f"runs/{name}-{scen}.h5"), segments=True)
         segs = [r for r in rows[:-1] if r["start_s"] > 0.0] or rows[:-1]
         def pick(r, *keys):
-            v = r.get("udc")
+            v = r.get("tracking")
             for k in keys:
                 v = None if v is None else v.get(k)
             return v

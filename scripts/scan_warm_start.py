@@ -86,7 +86,9 @@ def episode_return(h5_path: str) -> float:
 def main() -> int:
     import itertools
 
-    from blocksim.compare import COLUMNS, run_compare
+    import blocksim
+    from blocksim.compare import columns, run_compare
+    from blocksim.metrics_spec import check_metrics
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--kc", type=float, nargs="+", default=[0.9, 1.2, 1.8, 2.4, 3.0, 4.0, 5.0, 6.0])
     ap.add_argument("--scenarios", nargs="+", default=["stable_flat", "all_situation", "grid_voltage", "extreme_load"])
@@ -106,7 +108,8 @@ def main() -> int:
     os.makedirs(args.out, exist_ok=True)
     from cli import set_overrides
     sets = set_overrides(args.set)
-    cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
+    spec = check_metrics(blocksim.load(args.diagram).metrics)
+    cols = [(k, h) for k, h, _u in columns(spec["labels"], next(iter(spec["currents"]), ""))[1:]] if args.full else [("peak_dev", "peak"), ("iae", "IAE")]
     cols.append(("return", "return"))
     head = " / ".join(h for _k, h in cols)
     print("| Kc (V/A) | Kc_q (V/A) | Ki_q (V/(A s)) | kp_v (A/V) | ki_v (A/(V s)) | "

@@ -1,4 +1,5 @@
-"""Metrics of a logged run (blocksim/metrics.py), the ``blocksim metrics`` command and the plot presets.
+"""Metrics of a logged run (blocksim/metrics.py), the ``blocksim metrics`` command, the plot views, and
+the checks of the ``metrics:``/``plots:`` sections (blocksim/metrics_spec.py).
 
 Every expected number is computed by hand from a synthetic signal whose metric is known in closed form:
 
@@ -23,6 +24,7 @@ import h5py
 import numpy as np
 import pytest
 
+import blocksim
 from blocksim import metrics as M
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,7 +50,8 @@ def settle_after(tau: float = TAU, drop: float = 200.0, band_v: float = 72.0) ->
     return tau * math.log(drop * k_avg(tau) / band_v)
 
 
-def write_log(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], spec: dict | None) -> Path:
+def write_log(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], spec: dict | None,
+              plots: dict | None = None) -> Path:
     """A log in the layout of blocksim/h5log.py: /time, /signals/<block path>/<port>, root attrs."""
     with h5py.File(path, "w") as fh:
         fh["time"] = t
@@ -59,6 +62,8 @@ def write_log(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], spec: d
         fh.attrs["complete"] = True
         if spec is not None:
             fh.attrs["metrics"] = json.dumps(spec)
+        if plots is not None:
+            fh.attrs["plots"] = json.dumps(plots)
     return path
 
 
@@ -80,19 +85,25 @@ def scenario() -> tuple[np.ndarray, dict[str, np.ndarray]]:
                "ctrl/a/iq": iq[0], "ctrl/b/iq": iq[1]}
 
 
-SPEC = {"udc": "dc.udc", "udc_ref_v": REF,
+SPEC = {"signal": "dc.udc", "reference": REF,
         "currents": {"primary": "xfmr.i_primary", "winding 1": "xfmr.i[0]", "winding 2": "xfmr.i[1]"},
         "power_factor": {"voltage": "cat.u", "current": "xfmr.i_primary"},
-        "grid_voltage": "cat.u", "iq": ["ctrl/a.iq", "ctrl/b.iq"],
-        "f_grid_hz": 50.0, "ripple_hz": 100.0, "band": 0.02, "harmonics": 50, "cycles": 10, "average_s": 0.01,
+        "labels": {"signal": "u_dc", "symbol": "U", "reference": "U*", "unit": "V"},
+        "fundamental_hz": 50.0, "ripple_hz": 100.0, "band": 0.02, "harmonics": 50, "cycles": 10, "average_s": 0.01,
         "segments": [{"name": "steady", "start": 0.0, "end": 0.4},
                      {"name": "step", "start": 0.4, "end": 1.0, "disturbance": T_STEP}]}
+
+
+PLOTS = {"grid": {"panels": [{"signals": [{"signal": "cat.u", "color": "#1f77b4"}], "scale": 1e-3, "ylabel": "kV",
+                              "right": {"signals": [{"signal": "xfmr.i_primary", "color": "#d62728"}]}},
+                             {"signals": ["dc.udc"], "tracking": True, "legend": "lower right"}]},
+         "iq": {"height": 3.6, "panels": [{"signals": ["ctrl/a.iq", "ctrl/b.iq"], "ylabel": "A"}]}}
 
 
 @pytest.fixture
 def log(tmp_path) -> Path:
     t, sig = scenario()
-    return write_log(tmp_path / "run.h5", t, sig, SPEC)
+    return write_log(tmp_path / "run.h5", t, sig, SPEC, PLOTS)
 
 
 def blocksim(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -249,9 +260,9 @@ def test_compute_per_segment_and_whole_run(log):
     assert [r["segment"] for r in rows] == ["steady", "step", "whole run"]
     steady, step, whole = rows
     # steady: ripple only
-    assert steady["udc"]["overshoot"]["du_max_v"] == pytest.approx(50.0, abs=1e-9)   # a sample sits on the peak
-    assert steady["udc"]["settling_time_s"] == 0.0
-    fl = steady["udc"]["fluctuation"]
+    assert steady["tracking"]["overshoot"]["du_max_v"] == pytest.approx(50.0, abs=1e-9)   # a sample sits on the peak
+    assert steady["tracking"]["settling_time_s"] == 0.0
+    fl = steady["tracking"]["fluctuation"]
     assert fl["pp_v"] == pytest.approx(100.0, abs=1e-9) and fl["periods"] == 20
     assert fl["pp_pct"] == pytest.approx(100 / REF * 100)
     assert fl["start_s"] == pytest.approx(0.2) and fl["end_s"] == pytest.approx(0.4)   # [0.2, 0.4)
@@ -264,17 +275,17 @@ def test_compute_per_segment_and_whole_run(log):
                                                          rel=1e-9)
     # step: the dip at 0.45 s
     assert step["disturbance_s"] == T_STEP
-    assert step["udc"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
-    assert step["udc"]["overshoot"]["du_max_pct"] == pytest.approx(-200 / REF * 100)
-    assert step["udc"]["settling_time_s"] == pytest.approx(settle_after(), abs=2e-6)
+    assert step["tracking"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
+    assert step["tracking"]["overshoot"]["du_max_pct"] == pytest.approx(-200 / REF * 100)
+    assert step["tracking"]["settling_time_s"] == pytest.approx(settle_after(), abs=2e-6)
     # the segment ends the log, so its last sample (1.0 s) is in: 10 cycles = samples 0.8 + DT .. 1.0
     expect_pp = 200 * (math.exp(-(0.8 + DT - T_STEP) / TAU) - math.exp(-(1.0 - T_STEP) / TAU))
-    assert step["udc"]["fluctuation"]["pp_v"] == pytest.approx(expect_pp, rel=1e-6)
+    assert step["tracking"]["fluctuation"]["pp_v"] == pytest.approx(expect_pp, rel=1e-6)
     assert step["thd"]["primary"]["thd_pct"] == pytest.approx(2.0, rel=1e-9)
     assert step["power_factor"]["pf"] == pytest.approx(math.cos(PHI) / math.sqrt(1 + 0.02 ** 2), rel=1e-9)
     # whole run: disturbance at 0, steady state at its end
-    assert whole["udc"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
-    assert whole["udc"]["settling_time_s"] == pytest.approx(T_STEP + settle_after(), abs=2e-6)
+    assert whole["tracking"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
+    assert whole["tracking"]["settling_time_s"] == pytest.approx(T_STEP + settle_after(), abs=2e-6)
     assert whole["thd"]["primary"]["thd_pct"] == pytest.approx(2.0, rel=1e-9)
     assert M.compute(str(log), segments=False)[0]["segment"] == "whole run"
     assert len(M.compute(str(log), segments=False)) == 1
@@ -285,9 +296,9 @@ def test_compute_with_a_band_in_place_of_the_logs(log):
     # each at tau ln(200 k / band), the closed form of the module docstring
     for band, band_v in ((0.03, 108.0), (0.01, 36.0)):
         step = M.compute(str(log), band=band)[1]
-        assert step["udc"]["band"] == band
-        assert step["udc"]["settling_time_s"] == pytest.approx(settle_after(band_v=band_v), abs=2e-6)
-    assert M.compute(str(log))[1]["udc"]["settling_time_s"] == pytest.approx(settle_after(), abs=2e-6)
+        assert step["tracking"]["band"] == band
+        assert step["tracking"]["settling_time_s"] == pytest.approx(settle_after(band_v=band_v), abs=2e-6)
+    assert M.compute(str(log))[1]["tracking"]["settling_time_s"] == pytest.approx(settle_after(), abs=2e-6)
     for bad in (0, 1, -0.01, float("nan"), "x"):
         with pytest.raises(M.MetricsError, match="settling band"):
             M.compute(str(log), band=bad)
@@ -317,15 +328,15 @@ def test_integral_float_options_from_expressions(tmp_path):
 
 def test_segment_defaults_and_errors(tmp_path):
     t, sig = scenario()
-    spec = {"udc": "dc.udc", "udc_ref_v": REF, "segments": [{"start": 0.0}, {"start": 0.4, "disturbance": T_STEP}]}
+    spec = {"signal": "dc.udc", "reference": REF, "segments": [{"start": 0.0}, {"start": 0.4, "disturbance": T_STEP}]}
     rows = M.compute(str(write_log(tmp_path / "a.h5", t, sig, spec)))
     assert [(r["segment"], r["start_s"], r["end_s"]) for r in rows] == \
         [("segment 1", 0.0, 0.4), ("segment 2", 0.4, 1.0), ("whole run", 0.0, 1.0)]
     assert rows[0]["thd"] == {} and rows[0]["power_factor"] is None
-    bad = [({"udc": "dc.udc"}, "without 'udc_ref_v'"),
-           ({"udc": "dc.udc", "udc_ref_v": REF, "cycle": 5}, "unknown key"),
-           ({"udc": "dc.udc", "udc_ref_v": REF, "segments": [{"start": 0.5, "end": 0.2}]}, "not after its start"),
-           ({"udc": "dc.udc", "udc_ref_v": REF, "segments": [{"start": 2.0}]}, "after the log ends"),
+    bad = [({"signal": "dc.udc"}, "without 'reference'"),
+           ({"signal": "dc.udc", "reference": REF, "cycle": 5}, "unknown metrics key 'cycle'; did you mean 'cycles'"),
+           ({"signal": "dc.udc", "reference": REF, "segments": [{"start": 0.5, "end": 0.2}]}, "not after its start"),
+           ({"signal": "dc.udc", "reference": REF, "segments": [{"start": 2.0}]}, "after the log ends"),
            ({"currents": {"x": "xfmr.i"}}, r"width 2; pick an element with 'xfmr.i\[k\]'"),
            ({"currents": {"x": "xfmr.i[2]"}}, "out of range")]
     # a segment too short for one metric reports the others, with a note naming the reason
@@ -341,7 +352,7 @@ def test_segment_defaults_and_errors(tmp_path):
 def test_json_rows_are_strict_json(log):
     text = json.dumps(M.to_jsonable(M.compute(str(log))), allow_nan=False)
     rows = json.loads(text)
-    assert rows[1]["udc"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
+    assert rows[1]["tracking"]["overshoot"]["du_max_v"] == pytest.approx(-200.0)
     assert M.to_jsonable({"a": math.nan, "b": np.float64(1.5), "c": np.arange(2)}) == {"a": None, "b": 1.5,
                                                                                        "c": [0, 1]}
 
@@ -386,7 +397,7 @@ def test_cli_metrics_band(tmp_path, log):
     res = blocksim("metrics", "run.h5", "--segments", "--json", "--band", "0.01", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     step = json.loads(res.stdout)[1]
-    assert step["udc"]["settling_time_s"] == pytest.approx(settle_after(band_v=36.0), abs=2e-6)
+    assert step["tracking"]["settling_time_s"] == pytest.approx(settle_after(band_v=36.0), abs=2e-6)
     res = blocksim("metrics", "run.h5", "--segments", "--band", "0.01", cwd=tmp_path)
     assert res.returncode == 0 and "settling time (+-1 %, 10 ms avg)" in res.stdout
     for bad in ("0", "1.5", "one"):
@@ -404,10 +415,10 @@ def test_report_after_run_prints_table_or_a_warning(tmp_path, log, capsys):
     cli.report_metrics(str(write_log(tmp_path / "plain.h5", t, sig, None)))     # no attribute: silent
     cli.report_metrics(str(write_log(tmp_path / "empty.h5", t, sig, {})))       # an empty one: silent
     assert capsys.readouterr() == ("", "")
-    bad = write_log(tmp_path / "bad.h5", t, sig, {**SPEC, "udc": "dc.nope"})
+    bad = write_log(tmp_path / "bad.h5", t, sig, {**SPEC, "signal": "dc.nope"})
     cli.report_metrics(str(bad))
     out, err = capsys.readouterr()
-    assert out == "" and err.startswith(f"{bad}: warning: no metrics: signal 'dc.nope' (udc) is not in the log")
+    assert out == "" and err.startswith(f"{bad}: warning: no metrics: signal 'dc.nope' (signal) is not in the log")
     assert h5py.File(bad, "r")["time"].shape == (50001,)                       # the log is untouched
 
 
@@ -430,12 +441,67 @@ def test_plot_preset_errors(tmp_path):
     t, sig = scenario()
     write_log(tmp_path / "none.h5", t, sig, None)
     res = blocksim("plot", "none.h5", "--preset", "grid", "-o", "x.png", cwd=tmp_path)
-    assert res.returncode == 2 and "no 'metrics' attribute" in res.stderr and "Traceback" not in res.stderr
-    write_log(tmp_path / "noiq.h5", t, sig, {"udc": "dc.udc", "udc_ref_v": REF})
-    res = blocksim("plot", "noiq.h5", "--preset", "iq", "-o", "x.png", cwd=tmp_path)
-    assert res.returncode == 2 and "needs a non-empty 'iq'" in res.stderr
-    res = blocksim("plot", "noiq.h5", "--preset", "grid", "-o", "x.png", cwd=tmp_path)
-    assert res.returncode == 2 and "needs grid_voltage" in res.stderr
-    res = blocksim("plot", "noiq.h5", "-o", "x.png", cwd=tmp_path)
-    assert (res.returncode, res.stderr) == (2, "noiq.h5: error: give either signals or --preset\n")
+    assert res.returncode == 2 and "declares no plot view 'grid' (views: none" in res.stderr
+    assert "Traceback" not in res.stderr
+    write_log(tmp_path / "nometrics.h5", t, sig, None, PLOTS)
+    res = blocksim("plot", "nometrics.h5", "--preset", "grid", "-o", "x.png", cwd=tmp_path)
+    assert res.returncode == 2 and "has a tracking panel, but the log has no metrics" in res.stderr
+    res = blocksim("plot", "nometrics.h5", "--preset", "grd", "-o", "x.png", cwd=tmp_path)
+    assert res.returncode == 2 and "no plot view 'grd' (views: grid, iq)" in res.stderr
+    write_log(tmp_path / "nosig.h5", t, sig, None, {"v": {"panels": [{"signals": ["dc.nope"]}]}})
+    res = blocksim("plot", "nosig.h5", "--preset", "v", "-o", "x.png", cwd=tmp_path)
+    assert res.returncode == 2 and "signal 'dc.nope' (plots.v) is not in the log" in res.stderr
+    write_log(tmp_path / "badkey.h5", t, sig, None, {"v": {"panels": [{"signals": ["dc.udc"], "colour": "k"}]}})
+    res = blocksim("plot", "badkey.h5", "--preset", "v", "-o", "x.png", cwd=tmp_path)
+    assert res.returncode == 2 and "plots: unknown plot panel key 'colour'" in res.stderr
+    res = blocksim("plot", "badkey.h5", "-o", "x.png", cwd=tmp_path)
+    assert (res.returncode, res.stderr) == (2, "badkey.h5: error: give either signals or --preset\n")
     assert not (tmp_path / "x.png").exists()
+
+
+BAD_SECTIONS = """blocksim: 1
+name: bad
+solver: {dt: 1.0e-3, stop_time: 0.1}
+parameters: {r: 2}
+blocks:
+  c: {type: sources.Constant, params: {value: 1}}
+metrics:
+  signal: c.y
+  reference: r * 2
+  segments:
+    - {name: a, start: 0, end: 0.05}
+    - {name: b, start: 0.05, end: 0.1}
+plots:
+  v:
+    panels:
+      - signals: [c.y]
+        tracking: true
+"""
+
+
+@pytest.mark.parametrize("old, new, where, message", [
+    ("reference: r * 2", "refrence: r * 2", "9:3", "metrics: unknown metrics key 'refrence'; did you mean 'reference'?"),
+    ("reference: r * 2", "reference: q * 2", "9:14", "metrics 'reference': unknown name 'q'"),
+    ("reference: r * 2", "reference: 0 * r", "9:14", "metrics: 'reference' must not be zero"),
+    ("end: 0.1}", "end: 0.01}", "12:35", "metrics: segment 'b' ends at 0.01 s, not after its start 0.05 s"),
+    ("signal: c.y\n", "signal: [c.y]\n", "8:11", "metrics: 'signal' must be a signal name"),
+    ("tracking: true", "tracking: yes please", "17:19", "plots: 'tracking' must be true or false"),
+    ("      - signals: [c.y]", "      - signal: [c.y]", "16:9", "plots: a plot axis must be a mapping with 'signals'"),
+])
+def test_section_mistakes_are_reported_at_their_line(tmp_path, old, new, where, message):
+    path = tmp_path / "bad.yaml"
+    assert old in BAD_SECTIONS
+    path.write_text(BAD_SECTIONS.replace(old, new))
+    res = blocksim("check", "bad.yaml", cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.startswith(f"bad.yaml:{where}: error: {message}"), res.stderr
+
+
+def test_the_sections_reach_the_log(tmp_path):
+    path = tmp_path / "ok.yaml"
+    path.write_text(BAD_SECTIONS)
+    model = blocksim.load(str(path))
+    model.compile().run(log=str(tmp_path / "ok.h5"), progress=False)
+    spec = M.load_spec(str(tmp_path / "ok.h5"))
+    assert (spec["signal"], spec["reference"], spec["labels"]["signal"]) == ("c.y", 4.0, "y")
+    assert M.load_plots(str(tmp_path / "ok.h5"))["v"]["panels"][0]["tracking"] is True

@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 import pytest
 
-import blocksim
+from blocksim import load as load_diagram
 from blocksim import metrics as M
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -500,7 +500,7 @@ def test_section_mistakes_are_reported_at_their_line(tmp_path, old, new, where, 
 def test_the_sections_reach_the_log(tmp_path):
     path = tmp_path / "ok.yaml"
     path.write_text(BAD_SECTIONS)
-    model = blocksim.load(str(path))
+    model = load_diagram(str(path))
     model.compile().run(log=str(tmp_path / "ok.h5"), progress=False)
     spec = M.load_spec(str(tmp_path / "ok.h5"))
     assert (spec["signal"], spec["reference"], spec["labels"]["signal"]) == ("c.y", 4.0, "y")

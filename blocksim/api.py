@@ -7,13 +7,14 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from . import metrics_spec
 from .codegen import build_schedule
 from .compiler import build_layout
 from .errors import Location
 from .flatten import Flattener
 from .load import check_header, import_block_modules, parse_log, parse_solver
 from .params import ScopeEvaluator, evaluate_blocks
-from .scenarios import _parse_metrics, apply_scenario, diagram_seed, scenario_stop_time
+from .scenarios import parse_metrics_section, apply_scenario, diagram_seed, scenario_stop_time
 from .simulation import Simulation
 from .spec import Diagram, Scope
 from .yamlio import as_mapping, load_yaml_file, load_yaml_text
@@ -81,11 +82,12 @@ def _assemble(data: Any, text: str, file: str, overrides: dict[str, Any] | None,
     if stop_time is not None:
         solver["stop_time"] = stop_time
     log = parse_log(root, top_values, top)
-    metrics = _parse_metrics(root, scen, top_values, top)
+    metrics = parse_metrics_section(root, scen, top_values, top)
     model = Model(name=str(root.get("name") or os.path.splitext(os.path.basename(file))[0]), file=file, text=text,
                   texts=texts, solver=solver, log=log, seed=diagram_seed(root, scen, seed, top), scope=scope,
                   blocks=builder.blocks, connections=builder.connections, subsystems=builder.ports,
                   top_ports=top_ports, loc=top, metrics=metrics,
+                  plots=metrics_spec.parse_plots(as_mapping(root.get("plots", {}), root, "plots", top), top_values),
                   scenario=None if scen is None else {k: scen[k] for k in ("name", "file", "description", "seed",
                                                                            "random")},
                   overrides=dict(overrides or {}))

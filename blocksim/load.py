@@ -21,7 +21,7 @@ from .yamlio import MarkedDict, as_list, as_mapping, check_keys, key_loc, loc_of
 
 FORMAT_VERSIONS = (1,)
 TOP_KEYS = ("blocksim", "name", "description", "solver", "parameters", "blocks", "connections", "log",
-            "ports", "imports", "seed", "scenario", "metrics", "training", "environment")
+            "ports", "imports", "seed", "scenario", "metrics", "plots", "training", "environment")
 BLOCK_KEYS = ("type", "params", "sample_time", "file", "description")
 SOLVER_KEYS = ("method", "dt", "stop_time")
 LOG_KEYS = ("file", "signals", "decimation")

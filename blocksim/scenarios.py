@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from . import metrics_spec
 from .errors import DiagramError, Location
 from .load import NAME_RE
 from .params import resolve
@@ -141,38 +142,19 @@ def _parse_segments(raw: Any, parent: Any, key: str, names: dict[str, Any], top:
     return out
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _parse_metrics(root: MarkedDict, scenario: dict[str, Any] | None, names: dict[str, Any],
-                   top: Location) -> dict[str, Any]:
-    """The diagram's ``metrics`` section (signal names and options for ``blocksim metrics``), with
-    the scenario's ``metrics`` entries and ``segments`` on top. Numbers may be expressions."""
-    out: dict[str, Any] = {}
-    sources = [(root.get("metrics", {}), root, top)]
+def parse_metrics_section(root: MarkedDict, scenario: dict[str, Any] | None, names: dict[str, Any],
+                          top: Location) -> dict[str, Any]:
+    """The diagram's ``metrics`` section (its schema: :mod:`blocksim.metrics_spec`), with the
+    scenario's ``metrics`` entries and ``segments`` on top. Numbers may be expressions of ``names``."""
+    sections = [as_mapping(root.get("metrics", {}), root, "metrics", top)]
+    segments = segments_loc = None
     if scenario is not None:
-        sources.append((scenario["data"].get("metrics", {}), scenario["data"], scenario["loc"]))
-    for raw, parent, loc in sources:
-        section = as_mapping(raw, parent, "metrics", loc)
-        for key, value in section.items():
-            vloc = value_loc(section, key, loc)
-            if key == "segments":
-                out[key] = _parse_segments(value, section, key, names, vloc)
-            elif isinstance(value, str) and key.endswith(("_v", "_hz", "_s")) or key in ("band", "harmonics",
-                                                                                           "cycles"):
-                out[key] = resolve(value, names, vloc, f"metrics '{key}'")
-            else:
-                out[key] = _plain(value)
-    if scenario is not None and "segments" in scenario["data"]:
         data = scenario["data"]
-        out["segments"] = _parse_segments(data["segments"], data, "segments", names,
-                                          value_loc(data, "segments", scenario["loc"]))
-    return out
+        sections.append(as_mapping(data.get("metrics", {}), data, "metrics", scenario["loc"]))
+        if "segments" in data:
+            segments_loc = value_loc(data, "segments", scenario["loc"])
+            segments = _parse_segments(data["segments"], data, "segments", names, segments_loc)
+    return metrics_spec.parse_metrics(sections, names, segments, segments_loc)
 
 
 def scenario_stop_time(scen: dict[str, Any] | None, names: dict[str, Any]) -> float | None:

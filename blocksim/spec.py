@@ -95,6 +95,7 @@ class Diagram:
     top_ports: SubsystemPorts | None
     loc: Location
     metrics: dict[str, Any] = field(default_factory=dict)     # the 'metrics' section, scenario merged
+    plots: dict[str, Any] = field(default_factory=dict)       # the 'plots' section (blocksim.metrics_spec)
     scenario: dict[str, Any] | None = None                    # name, file, description of the scenario
     overrides: dict[str, Any] = field(default_factory=dict)   # the overrides given to load(), used by compile()
     sections: dict[str, Any] = field(default_factory=dict)    # 'training' and 'environment', as parsed (with locations)

@@ -9,20 +9,16 @@ import math
 
 import numpy as np
 
-from blocksim.block import CONTINUOUS, Block, In, Out, Param, WidthError
+from blocksim.block import CONTINUOUS, Block, In, Out, Param
 from blocksim.registry import register
 
-from .discrete import _check_len, _limits, _per_element, _vector_width, ss_matrices, ss_pack, tf_coefficients
+from .helpers import SS_A, SS_FEEDTHROUGH, SS_M, SS_N, SS_Q, input_width, limits, per_element
+from .linear import StateSpaceBase, TransferFunctionBase
 
 
 @register
 class Integrator(Block):
     """Continuous integrator 1/s, with optional saturation limits.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | no | integrand |
-    | y | out | n | | integral |
 
     Equations: dx/dt = u, except dx/dt = 0 where x >= upper and u > 0 or x <= lower and
     u < 0 (at a limit and pushing outward); y = min(max(x, lower), upper);
@@ -42,24 +38,21 @@ class Integrator(Block):
 
     def __init__(self, name, values):
         super().__init__(name, values)
-        _limits(values)
+        limits(values)
 
     def configure(self, in_widths):
-        w = in_widths.get("u")
-        _check_len("initial", self.values["initial"], w)
-        if w is None:
-            w = _vector_width(self.values["initial"])
+        w = input_width("initial", self.values["initial"], in_widths.get("u"))
         if w is not None:
             self.n_x = w
         return {"y": w}
 
     def pack(self):
-        lo, hi = _limits(self.values)
+        lo, hi = limits(self.values)
         return np.array([lo, hi])
 
     def initial_x(self, seed):
-        lo, hi = _limits(self.values)
-        return np.clip(_per_element("initial", self.values["initial"], self.n_x), lo, hi)
+        lo, hi = limits(self.values)
+        return np.clip(per_element("initial", self.values["initial"], self.n_x), lo, hi)
 
     # p = [lower, upper]
     @staticmethod
@@ -82,50 +75,29 @@ class Integrator(Block):
 
 
 @register
-class TransferFunction(Block):
+class TransferFunction(TransferFunctionBase):
     """Continuous transfer function (Simulink's Transfer Fcn), one system per element.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (w) | yes iff not strictly proper (b0 != 0 after padding) | input |
-    | y | out | w | | output |
 
     Equations: H(s) = (b_0 s^n + … + b_n) / (a_0 s^n + … + a_n), coefficients in descending
     powers of s (``num`` left-padded to the length of ``den``; proper: len(num) <= len(den);
     everything divided by a_0). Realised per element in controllable canonical form with
     n states (initially zero), as scipy.signal.tf2ss:
     dx_1/dt = u - Σ_i a_i x_i, dx_i/dt = x_{i-1} (i >= 2);
-    y = Σ_i (b_i - b_0 a_i) x_i + b_0 u.
+    y = Σ_i (b_i - b_0 a_i) x_i + b_0 u. The input feeds through iff the transfer function is
+    not strictly proper (b_0 != 0 after padding).
     The lengths of ``num``/``den`` fix the number of states; their values can change at run time.
     """
 
     type_name = "continuous.TransferFunction"
+    variable = "s"
     params = {
         "num": Param("vector", [1.0], doc="numerator coefficients, descending powers of s"),
         "den": Param("vector", [1.0, 1.0], doc="denominator coefficients, descending powers of s"),
     }
-    outputs = {"y": Out(width="u", doc="output")}
     sample_time = CONTINUOUS
 
-    def __init__(self, name, values):
-        super().__init__(name, values)
-        tf_coefficients(values["num"], values["den"], "s")
-
-    def _order(self) -> int:
-        return np.atleast_1d(self.values["den"]).size - 1
-
-    def input_ports(self):
-        _, _, ft = tf_coefficients(self.values["num"], self.values["den"], "s")
-        return {"u": In(feedthrough=ft, doc="input")}
-
-    def configure(self, in_widths):
-        w = in_widths.get("u")
-        if w is not None:
-            self.n_x = w * self._order()
-        return {"y": w}
-
     def pack(self):
-        b, a, _ = tf_coefficients(self.values["num"], self.values["den"], "s")
+        b, a, _ = self.coefficients()
         c = b[1:] - b[0] * a[1:]
         return np.concatenate([[float(a.size - 1), b[0]], a[1:], c])
 
@@ -135,12 +107,12 @@ class TransferFunction(Block):
     @staticmethod
     def output(t, x, z, u, p, y):
         m = x.size // y.size
-        d = p[1]
+        d = p[_TF_D]
         for k in range(y.size):
             acc = 0.0
             base = k * m
             for i in range(m):
-                acc += p[2 + m + i] * x[base + i]
+                acc += p[_TF_A + m + i] * x[base + i]
             if d != 0.0:
                 acc += d * u[k]
             y[k] = acc
@@ -154,89 +126,56 @@ class TransferFunction(Block):
             base = k * m
             acc = u[k]
             for i in range(m):
-                acc -= p[2 + i] * x[base + i]
+                acc -= p[_TF_A + i] * x[base + i]
             for i in range(m - 1, 0, -1):
                 dx[base + i] = x[base + i - 1]
             dx[base] = acc
 
 
+_TF_N, _TF_D, _TF_A = range(3)     # p: the order, D, then a_1 … a_n (c_1 … c_n after them)
+
+
 @register
-class StateSpace(Block):
+class StateSpace(StateSpaceBase):
     """Continuous state-space model (Simulink's State-Space).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | m (columns of B) | yes iff D has a nonzero entry | input |
-    | y | out | q (rows of C) | | output |
-
     Equations: dx/dt = A x + B u; y = C x + D u; x(0) = x0. A is n×n, B n×m, C q×n,
-    D q×m (a scalar D = 0 means zeros).
+    D q×m (a scalar D = 0 means zeros). ``u`` has width m (the columns of B) and feeds
+    through iff D has a nonzero entry; ``y`` has width q (the rows of C).
     """
 
     type_name = "continuous.StateSpace"
-    params = {
-        "A": Param("matrix", required=True, doc="state matrix, n x n"),
-        "B": Param("matrix", required=True, doc="input matrix, n x m"),
-        "C": Param("matrix", required=True, doc="output matrix, q x n"),
-        "D": Param("matrix", 0.0, doc="feedthrough matrix, q x m (scalar 0: zeros)"),
-        "x0": Param("vector", 0.0, doc="initial state, scalar or one per state"),
-    }
-    outputs = {"y": Out(width=1, doc="output")}
     sample_time = CONTINUOUS
 
-    def __init__(self, name, values):
-        super().__init__(name, values)
-        A, _, _, _ = ss_matrices(values)
-        self.n_x = A.shape[0]
-
-    def input_ports(self):
-        _, _, _, D = ss_matrices(self.values)
-        return {"u": In(width=int(np.asarray(self.values["B"]).shape[1]), feedthrough=bool(np.any(D != 0.0)),
-                        doc="input")}
-
-    def output_ports(self):
-        return {"y": Out(width=int(np.asarray(self.values["C"]).shape[0]), doc="output")}
-
-    def configure(self, in_widths):
-        A, B, C, _ = ss_matrices(self.values)
-        w = in_widths.get("u")
-        if w is not None and w != B.shape[1]:
-            raise WidthError("u", f"input 'u' must have width {B.shape[1]} (columns of B), got {w}")
-        self.n_x = A.shape[0]
-        return {"y": C.shape[0]}
-
-    def pack(self):
-        return ss_pack(*ss_matrices(self.values))
-
     def initial_x(self, seed):
-        return _per_element("x0", self.values["x0"], np.asarray(self.values["A"]).shape[0])
+        return per_element("x0", self.values["x0"], np.asarray(self.values["A"]).shape[0])
 
     # p = [n, m, q, feedthrough, A, B, C, D] (row-major)
     @staticmethod
     def output(t, x, z, u, p, y):
-        n = int(p[0])
-        m = int(p[1])
-        q = int(p[2])
-        oc = 4 + n * n + n * m
+        n = int(p[SS_N])
+        m = int(p[SS_M])
+        q = int(p[SS_Q])
+        oc = SS_A + n * n + n * m
         od = oc + q * n
         for i in range(q):
             acc = 0.0
             for j in range(n):
                 acc += p[oc + i * n + j] * x[j]
-            if p[3] != 0.0:
+            if p[SS_FEEDTHROUGH] != 0.0:
                 for j in range(m):
                     acc += p[od + i * m + j] * u[j]
             y[i] = acc
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
-        n = int(p[0])
-        m = int(p[1])
-        ob = 4 + n * n
+        n = int(p[SS_N])
+        m = int(p[SS_M])
+        ob = SS_A + n * n
         for i in range(n):
             acc = 0.0
             for j in range(n):
-                acc += p[4 + i * n + j] * x[j]
+                acc += p[SS_A + i * n + j] * x[j]
             for j in range(m):
                 acc += p[ob + i * m + j] * u[j]
             dx[i] = acc

@@ -11,116 +11,25 @@ import math
 
 import numpy as np
 
-from blocksim.block import INHERITED, Block, In, Out, Param, ParamError, WidthError
+from blocksim.block import INHERITED, Block, In, Out, Param, WidthError
 from blocksim.registry import register
 
-# -- shared Python-side helpers (never called from a kernel) -------------------------------
-
-
-def _per_element(name: str, values, width: int, port: str = "u") -> np.ndarray:
-    """A scalar or one value per element, expanded to ``width`` elements."""
-    v = np.atleast_1d(np.asarray(values, dtype=float)).ravel()
-    if v.size == 1:
-        return np.full(width, float(v[0]))
-    if v.size != width:
-        raise WidthError(port, f"parameter '{name}' has {v.size} elements but input '{port}' has width {width}")
-    return v.copy()
-
-
-def _check_len(name: str, values, width: int | None, port: str = "u") -> None:
-    n = np.atleast_1d(np.asarray(values)).size
-    if width is not None and n not in (1, width):
-        raise WidthError(port, f"parameter '{name}' has {n} elements but input '{port}' has width {width}")
-
-
-def _vector_width(values) -> int | None:
-    """The width a vector parameter implies (None for a scalar, which fits any width)."""
-    n = np.atleast_1d(np.asarray(values)).size
-    return n if n > 1 else None
-
-
-def _limits(values: dict) -> tuple[float, float]:
-    lo, hi = float(values["lower"]), float(values["upper"])
-    if lo > hi:
-        raise ParamError(f"parameter 'lower' = {lo:g} must not exceed 'upper' = {hi:g}")
-    return lo, hi
-
-
-def _period(block: Block) -> float:
-    ts = float(block.period_s)
-    if not (ts > 0.0 and math.isfinite(ts)):
-        raise ParamError(f"block type '{block.type_name}' needs a discrete sample period, got {ts:g} s "
-                         "(set 'sample_time' or drive it from a discrete block)")
-    return ts
-
-
-def tf_coefficients(num, den, variable: str) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Check a proper transfer function given in descending powers of ``variable`` and return
-    ``(b, a, feedthrough)``: ``b`` the numerator padded to ``len(den)`` and both divided by
-    ``den[0]``, ``a`` the normalised denominator (``a[0] == 1``), ``feedthrough`` whether
-    ``b[0] != 0`` (numerator of the same degree as the denominator)."""
-    num = np.atleast_1d(np.asarray(num, dtype=float)).ravel()
-    den = np.atleast_1d(np.asarray(den, dtype=float)).ravel()
-    if den.size == 0:
-        raise ParamError("parameter 'den' must have at least one coefficient")
-    if num.size == 0:
-        raise ParamError("parameter 'num' must have at least one coefficient")
-    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-        raise ParamError("parameters 'num' and 'den' must be finite numbers")
-    if den[0] == 0.0:
-        raise ParamError(f"parameter 'den': the leading coefficient (highest power of {variable}) must be nonzero")
-    if num.size > den.size:
-        raise ParamError(f"parameters 'num'/'den': the transfer function must be proper "
-                         f"(len(num) = {num.size} > len(den) = {den.size})")
-    b = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
-    a = den / den[0]
-    return b, a, bool(b[0] != 0.0)
-
-
-def ss_matrices(values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Check the A, B, C, D parameters of a state-space block; returns float copies.
-    A scalar ``D = 0`` stands for a zero matrix of the right size."""
-    A, B, C, D = (np.asarray(values[k], dtype=float) for k in ("A", "B", "C", "D"))
-    n = A.shape[0]
-    if A.shape != (n, n) or n == 0:
-        raise ParamError(f"parameter 'A' must be a square matrix, got shape {A.shape[0]}x{A.shape[1]}")
-    if B.shape[0] != n:
-        raise ParamError(f"parameter 'B' must have {n} rows (one per state), got {B.shape[0]}")
-    if C.shape[1] != n:
-        raise ParamError(f"parameter 'C' must have {n} columns (one per state), got {C.shape[1]}")
-    m, q = B.shape[1], C.shape[0]
-    if D.shape == (1, 1) and D[0, 0] == 0.0 and (q, m) != (1, 1):
-        D = np.zeros((q, m))
-    if D.shape != (q, m):
-        raise ParamError(f"parameter 'D' must be {q}x{m} (outputs x inputs), got {D.shape[0]}x{D.shape[1]}")
-    for k, M in zip("ABCD", (A, B, C, D)):
-        if not np.all(np.isfinite(M)):
-            raise ParamError(f"parameter '{k}' must contain finite numbers")
-    x0 = np.atleast_1d(np.asarray(values["x0"], dtype=float)).ravel()
-    if x0.size not in (1, n):
-        raise ParamError(f"parameter 'x0' must be a scalar or have {n} elements (one per state), got {x0.size}")
-    return A.copy(), B.copy(), C.copy(), D.copy()
-
-
-def ss_pack(A, B, C, D) -> np.ndarray:
-    """``[n, m, q, feedthrough, A, B, C, D]`` (matrices row-major) as the state-space kernels read it."""
-    n, m, q = A.shape[0], B.shape[1], C.shape[0]
-    ft = 1.0 if np.any(D != 0.0) else 0.0
-    return np.concatenate([[n, m, q, ft], A.ravel(), B.ravel(), C.ravel(), D.ravel()]).astype(float)
-
+from .helpers import (SS_A, SS_FEEDTHROUGH, SS_M, SS_N, SS_Q, copy_input, copy_input_to_state, copy_state, input_width,
+                      limits, per_element, sample_period)
+from .linear import StateSpaceBase, TransferFunctionBase
 
 def ss_output(t, x, z, u, p, y):
     """Output kernel of the discrete state-space block: y = C z + D u."""
-    n = int(p[0])
-    m = int(p[1])
-    q = int(p[2])
-    oc = 4 + n * n + n * m
+    n = int(p[SS_N])
+    m = int(p[SS_M])
+    q = int(p[SS_Q])
+    oc = SS_A + n * n + n * m
     od = oc + q * n
     for i in range(q):
         acc = 0.0
         for j in range(n):
             acc += p[oc + i * n + j] * z[j]
-        if p[3] != 0.0:
+        if p[SS_FEEDTHROUGH] != 0.0:
             for j in range(m):
                 acc += p[od + i * m + j] * u[j]
         y[i] = acc
@@ -133,55 +42,35 @@ def ss_output(t, x, z, u, p, y):
 class UnitDelay(Block):
     """One-sample delay (Simulink's Unit Delay, 1/z).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | no | input |
-    | y | out | n | | the input of the previous sample hit |
-
     Equations: y(k) = z(k); z(k+1) = u(k); z(0) = x0 (a scalar, or one value per element).
     """
 
     type_name = "discrete.UnitDelay"
     params = {"x0": Param("vector", 0.0, doc="initial output, scalar or one per element")}
     inputs = {"u": In(feedthrough=False, doc="input")}
-    outputs = {"y": Out(width="u", doc="delayed input")}
+    outputs = {"y": Out(width="u", doc="the input of the previous sample hit")}
     discrete_states = True
     sample_time = INHERITED
 
     def configure(self, in_widths):
-        w = in_widths.get("u")
-        _check_len("x0", self.values["x0"], w)
-        if w is None:
-            w = _vector_width(self.values["x0"])
+        w = input_width("x0", self.values["x0"], in_widths.get("u"))
         if w is not None:
             self.n_z = w
         return {"y": w}
 
     def pack(self):
-        return np.zeros(0)
+        return np.zeros(0)        # x0 only sets the initial states
 
     def initial_z(self, seed):
-        return _per_element("x0", self.values["x0"], self.n_z)
+        return per_element("x0", self.values["x0"], self.n_z)
 
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        for i in range(y.size):
-            y[i] = z[i]
-
-    @staticmethod
-    def update(t, x, z, u, p, y):
-        for i in range(z.size):
-            z[i] = u[i]
+    output = staticmethod(copy_state)
+    update = staticmethod(copy_input_to_state)
 
 
 @register
 class ZeroOrderHold(Block):
     """Zero-order hold: samples the input at the block's sample hits and holds it in between.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input |
-    | y | out | n | | input sampled at the last hit |
 
     Equations: y(k) = u(k) at each sample hit k; the engine holds y between hits. No states.
     """
@@ -189,30 +78,16 @@ class ZeroOrderHold(Block):
     type_name = "discrete.ZeroOrderHold"
     params = {}
     inputs = {"u": In(doc="input")}
-    outputs = {"y": Out(width="u", doc="held input")}
+    outputs = {"y": Out(width="u", doc="input sampled at the last hit")}
     discrete_states = True
     sample_time = INHERITED
 
-    def configure(self, in_widths):
-        return {"y": in_widths.get("u")}
-
-    def pack(self):
-        return np.zeros(0)
-
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        for i in range(y.size):
-            y[i] = u[i]
+    output = staticmethod(copy_input)
 
 
 @register
 class RateTransition(Block):
     """Explicit rate transition between blocks of different sample times.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes for ``mode: zoh``, no for ``mode: delay`` | input at the source rate |
-    | y | out | n | | input transferred at the block's rate |
 
     Equations: ``zoh`` (fast to slow, or same rate): y(k) = u(k) at each hit of the block's
     rate, held between hits (a zero-order hold). ``delay`` (slow to fast with deterministic
@@ -228,20 +103,18 @@ class RateTransition(Block):
                       doc="'zoh': sample and hold (feedthrough); 'delay': one-sample delay (no feedthrough)"),
         "x0": Param("vector", 0.0, doc="initial output in 'delay' mode, scalar or one per element"),
     }
-    outputs = {"y": Out(width="u", doc="transferred input")}
+    outputs = {"y": Out(width="u", doc="input transferred at the block's rate")}
     discrete_states = True
     sample_time = INHERITED
 
     def input_ports(self):
-        return {"u": In(feedthrough=self.values["mode"] == "zoh", doc="input")}
+        return {"u": In(feedthrough=self.values["mode"] == "zoh", doc="input at the source rate")}
 
     def configure(self, in_widths):
         w = in_widths.get("u")
         delay = self.values["mode"] == "delay"
         if delay:
-            _check_len("x0", self.values["x0"], w)
-            if w is None:
-                w = _vector_width(self.values["x0"])
+            w = input_width("x0", self.values["x0"], w)
         if w is not None:
             self.n_z = w if delay else 0
         return {"y": w}
@@ -250,7 +123,7 @@ class RateTransition(Block):
         return np.array([1.0 if self.values["mode"] == "delay" else 0.0])
 
     def initial_z(self, seed):
-        return _per_element("x0", self.values["x0"], self.n_z)
+        return per_element("x0", self.values["x0"], self.n_z)
 
     @staticmethod
     def output(t, x, z, u, p, y):
@@ -261,10 +134,7 @@ class RateTransition(Block):
             for i in range(y.size):
                 y[i] = u[i]
 
-    @staticmethod
-    def update(t, x, z, u, p, y):
-        for i in range(z.size):
-            z[i] = u[i]
+    update = staticmethod(copy_input_to_state)
 
 
 _INT_METHODS = ("forward", "backward", "trapezoidal")
@@ -274,12 +144,6 @@ _RESETS = ("none", "rising", "level")
 @register
 class Integrator(Block):
     """Discrete-time integrator (Simulink's Discrete-Time Integrator) with limits and reset.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | no for ``forward``, yes for ``backward`` and ``trapezoidal`` | integrand |
-    | reset | in | 1 or n | yes | only when ``reset`` is not 'none': resets the state to ``initial`` |
-    | y | out | n | | integral |
 
     Equations (T the sample period, sat(v) = min(max(v, lower), upper), x(0) = initial):
     forward Euler: y(k) = sat(x(k)); x(k+1) = sat(y(k) + K·T·u(k)).
@@ -309,19 +173,16 @@ class Integrator(Block):
 
     def __init__(self, name, values):
         super().__init__(name, values)
-        _limits(values)
+        limits(values)
 
     def input_ports(self):
         ports = {"u": In(feedthrough=self.values["method"] != "forward", doc="integrand")}
         if self.values["reset"] != "none":
-            ports["reset"] = In(feedthrough=True, doc="reset signal")
+            ports["reset"] = In(feedthrough=True, doc="resets the state to ``initial``")
         return ports
 
     def configure(self, in_widths):
-        w = in_widths.get("u")
-        _check_len("initial", self.values["initial"], w)
-        if w is None:
-            w = _vector_width(self.values["initial"])
+        w = input_width("initial", self.values["initial"], in_widths.get("u"))
         nr = in_widths.get("reset") if self.values["reset"] != "none" else 0
         if w is not None and nr not in (None, 0, 1, w):
             raise WidthError("reset", f"input 'reset' must have width 1 or {w} (the width of 'u'), got {nr}")
@@ -338,10 +199,10 @@ class Integrator(Block):
         return n, nr
 
     def pack(self):
-        lo, hi = _limits(self.values)
+        lo, hi = limits(self.values)
         n, nr = self._widths()
-        kt = float(self.values["K"]) * _period(self)
-        init = _per_element("initial", self.values["initial"], n)
+        kt = float(self.values["K"]) * sample_period(self)
+        init = per_element("initial", self.values["initial"], n)
         head = [float(_INT_METHODS.index(self.values["method"])), float(_RESETS.index(self.values["reset"])),
                 float(n), float(nr), kt, lo, hi]
         return np.concatenate([head, init])
@@ -349,20 +210,20 @@ class Integrator(Block):
     def initial_z(self, seed):
         n, nr = self._widths()
         z = np.zeros(n + (nr if self.values["reset"] == "rising" else 0))
-        z[:n] = _per_element("initial", self.values["initial"], n)
+        z[:n] = per_element("initial", self.values["initial"], n)
         return z
 
     # p = [method, reset mode, n, n_reset, K*T, lower, upper, initial[n]]
     # z = [state[n], previous reset signal[n_reset] (rising only)]
     @staticmethod
     def output(t, x, z, u, p, y):
-        method = p[0]
-        rmode = p[1]
-        n = int(p[2])
-        nr = int(p[3])
-        kt = p[4]
-        lo = p[5]
-        hi = p[6]
+        method = p[_INT_METHOD]
+        rmode = p[_INT_RESET]
+        n = int(p[_INT_N])
+        nr = int(p[_INT_N_RESET])
+        kt = p[_INT_KT]
+        lo = p[_INT_LOWER]
+        hi = p[_INT_UPPER]
         for i in range(n):
             reset = False
             if rmode != 0.0:
@@ -373,7 +234,7 @@ class Integrator(Block):
                 else:
                     reset = r != 0.0
             if reset:
-                v = p[7 + i]
+                v = p[_INT_INITIAL + i]
             elif method == 0.0:
                 v = z[i]
             elif method == 1.0:
@@ -384,13 +245,13 @@ class Integrator(Block):
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        method = p[0]
-        rmode = p[1]
-        n = int(p[2])
-        nr = int(p[3])
-        kt = p[4]
-        lo = p[5]
-        hi = p[6]
+        method = p[_INT_METHOD]
+        rmode = p[_INT_RESET]
+        n = int(p[_INT_N])
+        nr = int(p[_INT_N_RESET])
+        kt = p[_INT_KT]
+        lo = p[_INT_LOWER]
+        hi = p[_INT_UPPER]
         for i in range(n):
             yi = y[i]          # the output at this hit, reset and limits applied
             if method == 0.0:
@@ -405,52 +266,35 @@ class Integrator(Block):
                 z[n + j] = u[n + j]
 
 
-@register
-class TransferFunction(Block):
-    """Discrete transfer function (Simulink's Discrete Transfer Fcn), one filter per element.
+# positions in the integrator's p (the order of its pack())
+_INT_METHOD, _INT_RESET, _INT_N, _INT_N_RESET, _INT_KT, _INT_LOWER, _INT_UPPER, _INT_INITIAL = range(8)
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (w) | yes iff num has a term of the degree of den (b0 != 0 after padding) | input |
-    | y | out | w | | filtered input |
+
+@register
+class TransferFunction(TransferFunctionBase):
+    """Discrete transfer function (Simulink's Discrete Transfer Fcn), one filter per element.
 
     Equations: H(z) = (b_0 z^n + … + b_n) / (a_0 z^n + … + a_n), coefficients in descending
     powers of z (``num`` is left-padded with zeros to the length of ``den``; proper:
     len(num) <= len(den); everything is divided by a_0). Realised per element as a direct
     form II transposed filter with n states s_1…s_n (initially zero):
     y(k) = b_0 u(k) + s_1(k); s_i(k+1) = s_{i+1}(k) + b_i u(k) - a_i y(k) (s_{n+1} = 0),
-    i.e. y(k) = Σ b_i u(k-i) - Σ_{i>=1} a_i y(k-i) (scipy.signal.lfilter(b, a)).
+    i.e. y(k) = Σ b_i u(k-i) - Σ_{i>=1} a_i y(k-i) (scipy.signal.lfilter(b, a)). The input
+    feeds through iff num has a term of the degree of den (b_0 != 0 after padding).
     The lengths of ``num``/``den`` fix the number of states; their values can change at run time.
     """
 
     type_name = "discrete.TransferFunction"
+    variable = "z"
     params = {
         "num": Param("vector", [1.0], doc="numerator coefficients, descending powers of z"),
         "den": Param("vector", [1.0, 0.5], doc="denominator coefficients, descending powers of z"),
     }
-    outputs = {"y": Out(width="u", doc="output")}
     discrete_states = True
     sample_time = INHERITED
 
-    def __init__(self, name, values):
-        super().__init__(name, values)
-        tf_coefficients(values["num"], values["den"], "z")
-
-    def _order(self) -> int:
-        return np.atleast_1d(self.values["den"]).size - 1
-
-    def input_ports(self):
-        _, _, ft = tf_coefficients(self.values["num"], self.values["den"], "z")
-        return {"u": In(feedthrough=ft, doc="input")}
-
-    def configure(self, in_widths):
-        w = in_widths.get("u")
-        if w is not None:
-            self.n_z = w * self._order()
-        return {"y": w}
-
     def pack(self):
-        b, a, _ = tf_coefficients(self.values["num"], self.values["den"], "z")
+        b, a, _ = self.coefficients()
         return np.concatenate([[float(b.size - 1)], b, a[1:]])
 
     # p = [n, b_0 … b_n, a_1 … a_n]; z = n states per element
@@ -488,59 +332,25 @@ class TransferFunction(Block):
 
 
 @register
-class StateSpace(Block):
+class StateSpace(StateSpaceBase):
     """Discrete state-space model (Simulink's Discrete State-Space).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | m (columns of B) | yes iff D has a nonzero entry | input |
-    | y | out | q (rows of C) | | output |
-
     Equations: y(k) = C s(k) + D u(k); s(k+1) = A s(k) + B u(k); s(0) = x0.
-    A is n×n, B n×m, C q×n, D q×m (a scalar D = 0 means zeros). The block keeps 2n discrete
-    states: s, then n scratch entries the update uses to avoid allocating.
+    A is n×n, B n×m, C q×n, D q×m (a scalar D = 0 means zeros). ``u`` has width m (the
+    columns of B) and feeds through iff D has a nonzero entry; ``y`` has width q (the rows
+    of C). The block keeps 2n discrete states: s, then n scratch entries the update uses to
+    avoid allocating.
     """
 
     type_name = "discrete.StateSpace"
-    params = {
-        "A": Param("matrix", required=True, doc="state matrix, n x n"),
-        "B": Param("matrix", required=True, doc="input matrix, n x m"),
-        "C": Param("matrix", required=True, doc="output matrix, q x n"),
-        "D": Param("matrix", 0.0, doc="feedthrough matrix, q x m (scalar 0: zeros)"),
-        "x0": Param("vector", 0.0, doc="initial state, scalar or one per state"),
-    }
-    outputs = {"y": Out(width=1, doc="output")}
+    scratch_per_state = 1
     discrete_states = True
     sample_time = INHERITED
-
-    def __init__(self, name, values):
-        super().__init__(name, values)
-        A, _, _, _ = ss_matrices(values)
-        self.n_z = 2 * A.shape[0]
-
-    def input_ports(self):
-        _, _, _, D = ss_matrices(self.values)
-        return {"u": In(width=int(np.asarray(self.values["B"]).shape[1]), feedthrough=bool(np.any(D != 0.0)),
-                        doc="input")}
-
-    def output_ports(self):
-        return {"y": Out(width=int(np.asarray(self.values["C"]).shape[0]), doc="output")}
-
-    def configure(self, in_widths):
-        A, B, C, _ = ss_matrices(self.values)
-        w = in_widths.get("u")
-        if w is not None and w != B.shape[1]:
-            raise WidthError("u", f"input 'u' must have width {B.shape[1]} (columns of B), got {w}")
-        self.n_z = 2 * A.shape[0]
-        return {"y": C.shape[0]}
-
-    def pack(self):
-        return ss_pack(*ss_matrices(self.values))
 
     def initial_z(self, seed):
         n = np.asarray(self.values["A"]).shape[0]
         z = np.zeros(2 * n)
-        z[:n] = _per_element("x0", self.values["x0"], n)
+        z[:n] = per_element("x0", self.values["x0"], n)
         return z
 
     output = staticmethod(ss_output)
@@ -548,9 +358,9 @@ class StateSpace(Block):
     # p = [n, m, q, feedthrough, A, B, C, D]; z = [s[n], scratch[n]]
     @staticmethod
     def update(t, x, z, u, p, y):
-        n = int(p[0])
-        m = int(p[1])
-        oa = 4
+        n = int(p[SS_N])
+        m = int(p[SS_M])
+        oa = SS_A
         ob = oa + n * n
         for i in range(n):
             acc = 0.0
@@ -569,12 +379,6 @@ _ANTI_WINDUP = ("none", "clamping", "back-calculation")
 @register
 class PID(Block):
     """Discrete PID controller, parallel form, with output limits and anti-windup.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | e | in | any (n) | yes | error (setpoint - measurement), one controller per element |
-    | reset | in | 1 | yes | only with ``external_reset: level``: states held at zero while > 0.5 |
-    | u | out | n | | control signal |
 
     Equations: C(z) = kp + ki·T/(z-1) + kd·N/(1 + N·T/(z-1)), T the sample period (forward
     Euler integrator and derivative filter). With integrator state I (I(0) = initial) and
@@ -603,40 +407,37 @@ class PID(Block):
                                 doc="'level': a 'reset' input; while it is > 0.5 the integrator and filter "
                                     "states are zero (Simulink's level reset)"),
     }
-    inputs = {"e": In(doc="error")}
+    inputs = {"e": In(doc="error (setpoint - measurement), one controller per element")}
     outputs = {"u": Out(width="e", doc="control signal")}
     discrete_states = True
     sample_time = INHERITED
 
     def __init__(self, name, values):
         super().__init__(name, values)
-        _limits(values)
+        limits(values)
 
     def input_ports(self):
-        ports = {"e": In(doc="error")}
+        ports = {"e": In(doc="error (setpoint - measurement), one controller per element")}
         if self.values["external_reset"] == "level":
-            ports["reset"] = In(width=1, doc="reset the states while > 0.5")
+            ports["reset"] = In(width=1, doc="states held at zero while > 0.5")
         return ports
 
     def configure(self, in_widths):
-        w = in_widths.get("e")
-        _check_len("initial", self.values["initial"], w, "e")
-        if w is None:
-            w = _vector_width(self.values["initial"])
+        w = input_width("initial", self.values["initial"], in_widths.get("e"), "e")
         if w is not None:
             self.n_z = 2 * w
         return {"u": w}
 
     def pack(self):
-        lo, hi = _limits(self.values)
+        lo, hi = limits(self.values)
         v = self.values
         return np.array([float(_ANTI_WINDUP.index(v["anti_windup"])), v["kp"], v["ki"], v["kd"], v["N"],
-                         lo, hi, v["kb"], _period(self)], dtype=float)
+                         lo, hi, v["kb"], sample_period(self)], dtype=float)
 
     def initial_z(self, seed):
         n = self.n_z // 2
         z = np.zeros(2 * n)
-        z[:n] = _per_element("initial", self.values["initial"], n, "e")
+        z[:n] = per_element("initial", self.values["initial"], n, "e")
         return z
 
     # p = [anti-windup, kp, ki, kd, N, lower, upper, kb, T]; z = [I[n], F[n]]; u = [e[n], (reset)]
@@ -646,10 +447,10 @@ class PID(Block):
     @staticmethod
     def output(t, x, z, u, p, y):
         n = y.size
-        kp = p[1]
-        kd = p[3]
-        lo = p[5]
-        hi = p[6]
+        kp = p[_PID_KP]
+        kd = p[_PID_KD]
+        lo = p[_PID_LOWER]
+        hi = p[_PID_UPPER]
         live = 1.0
         if u.size > n and u[n] > 0.5:
             live = 0.0
@@ -657,7 +458,7 @@ class PID(Block):
             e = u[i]
             v = kp * e + live * z[i]
             if kd != 0.0:
-                v += p[4] * (kd * e - live * z[n + i])
+                v += p[_PID_N] * (kd * e - live * z[n + i])
             if v > hi:
                 v = hi
             elif v < lo:
@@ -667,10 +468,10 @@ class PID(Block):
     @staticmethod
     def update(t, x, z, u, p, y):
         n = y.size
-        aw = p[0]
-        ki = p[2]
-        kd = p[3]
-        ts = p[8]
+        aw = p[_PID_ANTI_WINDUP]
+        ki = p[_PID_KI]
+        kd = p[_PID_KD]
+        ts = p[_PID_T]
         if u.size > n and u[n] > 0.5:
             for i in range(2 * n):
                 z[i] = 0.0
@@ -679,14 +480,18 @@ class PID(Block):
             g = ki * e
             d = 0.0
             if kd != 0.0:
-                d = p[4] * (kd * e - z[n + i])
+                d = p[_PID_N] * (kd * e - z[n + i])
             if aw != 0.0:       # anti-windup needs the output before the limits
-                v = p[1] * e + z[i] + d
+                v = p[_PID_KP] * e + z[i] + d
                 if aw == 1.0:
                     if (v - y[i]) * g > 0.0:
                         g = 0.0
                 else:
-                    g += p[7] * (y[i] - v)
+                    g += p[_PID_KB] * (y[i] - v)
             z[i] += ts * g
             if kd != 0.0:
                 z[n + i] += ts * d
+
+
+# positions in the PID's p (the order of its pack())
+_PID_ANTI_WINDUP, _PID_KP, _PID_KI, _PID_KD, _PID_N, _PID_LOWER, _PID_UPPER, _PID_KB, _PID_T = range(9)

@@ -1,7 +1,7 @@
 """Grid-synchronisation blocks: SOGI quadrature-signal generator, single-phase SOGI-PLL and the
 amplitude-invariant Park / inverse-Park transforms.
 
-Sign and angle conventions (those of ``shared/crh5-model.md`` §4 and §5.1): a grid voltage
+Sign and angle conventions (those of docs/crh5.md, section 'PLL'): a grid voltage
 v = V cos(φ) gives the SOGI outputs v' = V cos φ and qv' = V sin φ (qv' lags v' by 90°), the
 PLL locks θ̂ to φ, and the Park transform at θ = φ then gives d = V, q = 0.
 
@@ -29,7 +29,7 @@ import numpy as np
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError
 from blocksim.registry import register
 
-from .discrete import _period
+from .helpers import copy_state, port_offsets, sample_period
 
 _TWO_PI = 2.0 * math.pi
 
@@ -37,12 +37,6 @@ _TWO_PI = 2.0 * math.pi
 @register
 class SOGI(Block):
     """Second-order generalized integrator (SOGI) quadrature-signal generator at a fixed frequency.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | v | in | any (n) | no | input signal, one SOGI per element |
-    | alpha | out | n | | v', the band-passed input, in phase with v at ω |
-    | beta | out | n | | qv', the low-passed input, lagging v' by 90° at ω |
 
     Equations (continuous model): dv'/dt = ω[k(v − v') − qv'], dqv'/dt = ω v', i.e.
     D(s) = v'/v = kωs/(s² + kωs + ω²), Q(s) = qv'/v = kω²/(s² + kωs + ω²); at s = jω, D = 1 and
@@ -61,8 +55,11 @@ class SOGI(Block):
         "k": Param("float", math.sqrt(2.0), min=0.0, doc="damping gain (√2: the usual speed/selectivity compromise)"),
         "omega_rad_s": Param("float", 100.0 * math.pi, min=0.0, unit="rad/s", doc="centre frequency ω"),
     }
-    inputs = {"v": In(feedthrough=False, doc="input signal")}
-    outputs = {"alpha": Out(width="v", doc="v' (in phase)"), "beta": Out(width="v", doc="qv' (lagging 90°)")}
+    inputs = {"v": In(feedthrough=False, doc="input signal, one SOGI per element")}
+    outputs = {
+        "alpha": Out(width="v", doc="v', the band-passed input, in phase with v at ω"),
+        "beta": Out(width="v", doc="qv', the low-passed input, lagging v' by 90° at ω"),
+    }
     discrete_states = True
     sample_time = INHERITED
 
@@ -73,21 +70,16 @@ class SOGI(Block):
         return {"alpha": w, "beta": w}
 
     def pack(self):
-        return np.array([float(self.values["k"]), float(self.values["omega_rad_s"]), _period(self)])
+        return np.array([float(self.values["k"]), float(self.values["omega_rad_s"]), sample_period(self)])
 
     # p = [k, ω, T]; z = [v'[n], qv'[n], v(k−1)[n]]; y = [alpha[n], beta[n]]
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        n = y.size // 2
-        for i in range(n):
-            y[i] = z[i]
-            y[n + i] = z[n + i]
+    output = staticmethod(copy_state)
 
     @staticmethod
     def update(t, x, z, u, p, y):
         n = u.size
-        k = p[0]
-        a = 0.5 * p[1] * p[2]
+        k = p[_SOGI_K]
+        a = 0.5 * p[_SOGI_OMEGA] * p[_SOGI_T]
         ka = k * a
         inv = 1.0 / (1.0 + ka + a * a)
         for i in range(n):
@@ -103,20 +95,12 @@ class SOGI(Block):
             z[2 * n + i] = u[i]
 
 
+_SOGI_K, _SOGI_OMEGA, _SOGI_T = range(3)      # p, the order of SOGI.pack()
+
+
 @register
 class SOGIPLL(Block):
     """Single-phase SOGI-PLL: grid angle, frequency and dq components of one voltage.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | v | in | 1 | no | grid voltage, v = V cos φ |
-    | hold | in | 1 | yes | only with ``external_hold: level``: ε = 0 while > 0.5 (free-run) |
-    | theta | out | 1 | | estimated angle θ̂ in [0, 2π), locks to φ |
-    | omega | out | 1 | | estimated angular frequency ω̂ (rad/s), within the limits |
-    | vd | out | 1 | | v' cos θ̂ + qv' sin θ̂ (= V when locked) |
-    | vq | out | 1 | | −v' sin θ̂ + qv' cos θ̂ (= V sin(φ − θ̂), 0 when locked) |
-    | amplitude | out | 1 | | √(v'² + qv'²), the amplitude V |
-    | eps | out | 1 | | normalised phase error vq/amplitude ≈ φ − θ̂ (0 below min_amplitude_v) |
 
     Equations (continuous model): a SOGI at the estimated frequency ω̂ gives v', qv' (see
     grid.SOGI); ε = vq/√(v'² + qv'²); ω̂ = ω0 + kp ε + ki ∫ε dt; θ̂ = ∫ω̂ dt. With ε ≈ φ − θ̂
@@ -153,20 +137,20 @@ class SOGIPLL(Block):
                                doc="'level': a 'hold' input; while it is > 0.5, ε = 0 and the integrator holds "
                                    "(the PLL free-runs at its last frequency, e.g. with the breaker open)"),
     }
-    inputs = {"v": In(width=1, feedthrough=False, doc="grid voltage")}
+    inputs = {"v": In(width=1, feedthrough=False, doc="grid voltage, v = V cos φ")}
 
     def input_ports(self):
-        ports = {"v": In(width=1, feedthrough=False, doc="grid voltage")}
+        ports = dict(self.inputs)
         if self.values["external_hold"] == "level":
-            ports["hold"] = In(width=1, doc="free-run while > 0.5")
+            ports["hold"] = In(width=1, doc="ε = 0 while > 0.5 (free-run)")
         return ports
     outputs = {
         "theta": Out(width=1, unit="rad", doc="angle θ̂ in [0, 2π)"),
-        "omega": Out(width=1, unit="rad/s", doc="frequency ω̂"),
-        "vd": Out(width=1, unit="V", doc="d component"),
-        "vq": Out(width=1, unit="V", doc="q component"),
-        "amplitude": Out(width=1, unit="V", doc="√(v'² + qv'²)"),
-        "eps": Out(width=1, doc="normalised phase error"),
+        "omega": Out(width=1, unit="rad/s", doc="estimated angular frequency ω̂ (rad/s), within the limits"),
+        "vd": Out(width=1, unit="V", doc="v' cos θ̂ + qv' sin θ̂ (= V when locked)"),
+        "vq": Out(width=1, unit="V", doc="−v' sin θ̂ + qv' cos θ̂ (= V sin(φ − θ̂), 0 when locked)"),
+        "amplitude": Out(width=1, unit="V", doc="√(v'² + qv'²), the amplitude V"),
+        "eps": Out(width=1, doc="normalised phase error vq/amplitude ≈ φ − θ̂ (0 below min_amplitude_v)"),
     }
     discrete_states = True
     sample_time = INHERITED
@@ -186,7 +170,7 @@ class SOGIPLL(Block):
         v = self.values
         self._check(v)
         return np.array([v["k"], v["kp"], v["ki"], v["omega0_rad_s"], v["omega_min_rad_s"], v["omega_max_rad_s"],
-                         v["min_amplitude_v"], _period(self)], dtype=float)
+                         v["min_amplitude_v"], sample_period(self)], dtype=float)
 
     def initial_z(self, seed):
         th = float(self.values["theta0_rad"]) % _TWO_PI
@@ -198,73 +182,74 @@ class SOGIPLL(Block):
     # z = [v', qv', v(k−1), θ̂, I]; y = [theta, omega, vd, vq, amplitude, eps]
     @staticmethod
     def output(t, x, z, u, p, y):
-        vp = z[0]
-        qv = z[1]
-        th = z[3]
+        vp = z[_PLL_VP]
+        qv = z[_PLL_QV]
+        th = z[_PLL_THETA]
         c = math.cos(th)
         s = math.sin(th)
         vd = vp * c + qv * s
         vq = -vp * s + qv * c
         amp = math.sqrt(vp * vp + qv * qv)
         eps = 0.0
-        held = u.size > 1 and u[1] > 0.5
-        if amp >= p[6] and amp > 0.0 and not held:
+        held = u.size > 1 and u[_PLL_U_HOLD] > 0.5
+        if amp >= p[_PLL_MIN_AMPLITUDE] and amp > 0.0 and not held:
             eps = vq / amp
-        w = p[3] + p[1] * eps + z[4]
-        if w > p[5]:
-            w = p[5]
-        elif w < p[4]:
-            w = p[4]
-        y[0] = th
-        y[1] = w
-        y[2] = vd
-        y[3] = vq
-        y[4] = amp
-        y[5] = eps
+        w = p[_PLL_OMEGA0] + p[_PLL_KP] * eps + z[_PLL_I]
+        if w > p[_PLL_OMEGA_MAX]:
+            w = p[_PLL_OMEGA_MAX]
+        elif w < p[_PLL_OMEGA_MIN]:
+            w = p[_PLL_OMEGA_MIN]
+        y[_PLL_Y_THETA] = th
+        y[_PLL_Y_OMEGA] = w
+        y[_PLL_Y_VD] = vd
+        y[_PLL_Y_VQ] = vq
+        y[_PLL_Y_AMPLITUDE] = amp
+        y[_PLL_Y_EPS] = eps
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        k = p[0]
-        ts = p[7]
-        w = y[1]
-        eps = y[5]
+        k = p[_PLL_K]
+        ts = p[_PLL_T]
+        w = y[_PLL_Y_OMEGA]
+        eps = y[_PLL_Y_EPS]
         # SOGI step at the estimated frequency (same closed-form trapezoid as grid.SOGI)
         a = 0.5 * w * ts
         ka = k * a
         inv = 1.0 / (1.0 + ka + a * a)
-        vp = z[0]
-        qv = z[1]
-        ubar = 1.5 * u[0] - 0.5 * z[2]
+        vp = z[_PLL_VP]
+        qv = z[_PLL_QV]
+        ubar = 1.5 * u[_PLL_U_V] - 0.5 * z[_PLL_V_PREV]
         g1 = 2.0 * a * (k * (ubar - vp) - qv)
         g2 = 2.0 * a * vp
-        z[0] = vp + (g1 - a * g2) * inv
-        z[1] = qv + (a * g1 + (1.0 + ka) * g2) * inv
-        z[2] = u[0]
+        z[_PLL_VP] = vp + (g1 - a * g2) * inv
+        z[_PLL_QV] = qv + (a * g1 + (1.0 + ka) * g2) * inv
+        z[_PLL_V_PREV] = u[_PLL_U_V]
         # angle: forward Euler of ω̂, kept in [0, 2π) so its rounding does not grow with time
-        th = z[3] + ts * w
+        th = z[_PLL_THETA] + ts * w
         th -= _TWO_PI * math.floor(th / _TWO_PI)
         if th >= _TWO_PI:
             th = 0.0
-        z[3] = th
+        z[_PLL_THETA] = th
         # integrator with clamping anti-windup (the unclamped frequency recomputed from the output)
-        g = p[2] * eps
-        wu = p[3] + p[1] * eps + z[4]
+        g = p[_PLL_KI] * eps
+        wu = p[_PLL_OMEGA0] + p[_PLL_KP] * eps + z[_PLL_I]
         if (wu - w) * g > 0.0:
             g = 0.0
-        z[4] += ts * g
+        z[_PLL_I] += ts * g
+
+
+# positions in SOGIPLL's p (the order of its pack()), z, u and y
+(_PLL_K, _PLL_KP, _PLL_KI, _PLL_OMEGA0, _PLL_OMEGA_MIN, _PLL_OMEGA_MAX, _PLL_MIN_AMPLITUDE,
+ _PLL_T) = range(8)
+_PLL_VP, _PLL_QV, _PLL_V_PREV, _PLL_THETA, _PLL_I = range(5)
+_PLL_U_V, _PLL_U_HOLD = 0, 1        # hold: only with external_hold: level
+(_PLL_Y_THETA, _PLL_Y_OMEGA, _PLL_Y_VD, _PLL_Y_VQ, _PLL_Y_AMPLITUDE,
+ _PLL_Y_EPS) = port_offsets(SOGIPLL.outputs, "theta", "omega", "vd", "vq", "amplitude", "eps")
 
 
 @register
 class Park(Block):
     """Amplitude-invariant Park transform, αβ to dq (rotating frame at θ).
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | alpha | in | any (n) | yes | α components |
-    | beta | in | n | yes | β components (lagging α by 90° for a cosine α) |
-    | theta | in | 1 | yes | frame angle (rad), shared by every element |
-    | d | out | n | | d components |
-    | q | out | n | | q components |
 
     Equations: d = α cos θ + β sin θ, q = −α sin θ + β cos θ. For α = V cos φ, β = V sin φ:
     d = V cos(φ − θ), q = V sin(φ − θ). Stateless.
@@ -272,8 +257,11 @@ class Park(Block):
 
     type_name = "grid.Park"
     params = {}
-    inputs = {"alpha": In(doc="α components"), "beta": In(width="alpha", doc="β components"),
-              "theta": In(width=1, doc="angle (rad)")}
+    inputs = {
+        "alpha": In(doc="α components"),
+        "beta": In(width="alpha", doc="β components (lagging α by 90° for a cosine α)"),
+        "theta": In(width=1, doc="frame angle (rad), shared by every element"),
+    }
     outputs = {"d": Out(width="alpha", doc="d components"), "q": Out(width="alpha", doc="q components")}
     sample_time = INHERITED
 
@@ -281,9 +269,6 @@ class Park(Block):
         out = super().configure(in_widths)
         w = in_widths.get("alpha") or in_widths.get("beta")
         return {"d": w, "q": w} if w is not None else out
-
-    def pack(self):
-        return np.zeros(0)
 
     # u = [alpha[n], beta[n], theta]; y = [d[n], q[n]]
     @staticmethod
@@ -303,14 +288,6 @@ class Park(Block):
 class InversePark(Block):
     """Inverse amplitude-invariant Park transform, dq to αβ.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | d | in | any (n) | yes | d components |
-    | q | in | n | yes | q components |
-    | theta | in | 1 | yes | frame angle (rad), shared by every element |
-    | alpha | out | n | | α components |
-    | beta | out | n | | β components |
-
     Equations: α = d cos θ − q sin θ, β = d sin θ + q cos θ (the inverse of grid.Park).
     Stateless.
     """
@@ -318,7 +295,7 @@ class InversePark(Block):
     type_name = "grid.InversePark"
     params = {}
     inputs = {"d": In(doc="d components"), "q": In(width="d", doc="q components"),
-              "theta": In(width=1, doc="angle (rad)")}
+              "theta": In(width=1, doc="frame angle (rad), shared by every element")}
     outputs = {"alpha": Out(width="d", doc="α components"), "beta": Out(width="d", doc="β components")}
     sample_time = INHERITED
 
@@ -326,9 +303,6 @@ class InversePark(Block):
         out = super().configure(in_widths)
         w = in_widths.get("d") or in_widths.get("q")
         return {"alpha": w, "beta": w} if w is not None else out
-
-    def pack(self):
-        return np.zeros(0)
 
     # u = [d[n], q[n], theta]; y = [alpha[n], beta[n]]
     @staticmethod

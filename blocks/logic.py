@@ -18,13 +18,6 @@ LOGIC_OPERATORS = ("AND", "OR", "NAND", "NOR", "XOR", "NOT")
 class Switch(Block):
     """Pass the first or the third input depending on the control input (Simulink's Switch).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 | in | any (n) | yes | passed when the criterion holds |
-    | control | in | 1 or n | yes | the control signal, "u2" in the criterion (scalar: one decision for every element) |
-    | u3 | in | n | yes | passed when the criterion fails |
-    | y | out | n | | the selected input |
-
     Equations: y_i = u1_i if c(control_i) else u3_i, with c one of
     control >= threshold, control > threshold, control != 0 (NaN fails every criterion but != 0).
     """
@@ -33,8 +26,12 @@ class Switch(Block):
     params = {"criterion": Param("choice", "u2>=threshold", choices=SWITCH_CRITERIA, structural=True,
                                  doc="test applied to the control input"),
               "threshold": Param("float", 0.0, doc="threshold of the criterion")}
-    inputs = {"u1": In(), "control": In(), "u3": In(width="u1")}
-    outputs = {"y": Out(width="u1")}
+    inputs = {
+        "u1": In(doc="passed when the criterion holds"),
+        "control": In(doc="the control signal, \"u2\" in the criterion (scalar: one decision for every element)"),
+        "u3": In(width="u1", doc="passed when the criterion fails"),
+    }
+    outputs = {"y": Out(width="u1", doc="the selected input")}
 
     def configure(self, in_widths):
         super().configure(in_widths)
@@ -73,20 +70,14 @@ class Switch(Block):
 class Relational(Block):
     """Compare two inputs elementwise; 1.0 where the relation holds, 0.0 elsewhere.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 | in | any (n) | yes | left operand |
-    | u2 | in | 1 or n | yes | right operand (a scalar is compared with every element) |
-    | y | out | n | | 1.0 or 0.0 per element |
-
     Equations: y_i = 1 if u1_i ⊙ u2_i else 0, ⊙ one of ==, !=, <, <=, >, >= (IEEE: a NaN operand
     makes every relation false except !=).
     """
 
     type_name = "logic.Relational"
     params = {"operator": Param("choice", "==", choices=RELATIONAL_OPERATORS, structural=True, doc="the relation")}
-    inputs = {"u1": In(), "u2": In()}
-    outputs = {"y": Out(width="u1")}
+    inputs = {"u1": In(doc="left operand"), "u2": In(doc="right operand (a scalar is compared with every element)")}
+    outputs = {"y": Out(width="u1", doc="1.0 or 0.0 per element")}
 
     def configure(self, in_widths):
         n = in_widths.get("u1")
@@ -125,11 +116,6 @@ class Relational(Block):
 class Logic(Block):
     """Logical operator over inputs (Simulink's Logical Operator); nonzero is true.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 … uN | in | n (all equal) | yes | N = ``n_inputs`` ports (NOT: one port) |
-    | y | out | n (1 when N = 1 and not NOT) | | 1.0 or 0.0 |
-
     Equations: with k_i the number of true inputs at element i (a NaN counts as true):
     AND: k_i = N; OR: k_i >= 1; NAND: not AND; NOR: not OR; XOR: k_i odd;
     NOT: y_i = 1 if u1_i == 0. With one input and an operator other than NOT, the operator
@@ -140,13 +126,14 @@ class Logic(Block):
     type_name = "logic.Logic"
     params = {"operator": Param("choice", "AND", choices=LOGIC_OPERATORS, structural=True, doc="the logical operator"),
               "n_inputs": Param("int", 2, min=1, structural=True, doc="number of input ports (not for NOT)")}
-    outputs = {"y": Out(width="u1")}
+    outputs = {"y": Out(width="u1", doc="1.0 or 0.0")}
 
     def _n_ports(self):
         return 1 if self.values["operator"] == "NOT" else self.values["n_inputs"]
 
     def input_ports(self):
-        return {f"u{j + 1}": In(width="u1") for j in range(self._n_ports())}
+        return {f"u{j + 1}": In(width="u1", doc=f"operand {j + 1} of {self._n_ports()} (``n_inputs``; NOT: one)")
+                for j in range(self._n_ports())}
 
     def configure(self, in_widths):
         out = super().configure(in_widths)

@@ -32,11 +32,6 @@ def _breakpoints(name: str, values) -> np.ndarray:
 class Lookup1D(Block):
     """1-D lookup table (Simulink's 1-D Lookup Table), applied to each input element.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | table input |
-    | y | out | n | | table output |
-
     Equations: with breakpoints b_0 < … < b_{N-1} and table values t_0 … t_{N-1}, for each
     element: 'linear': y = t_k + (u - b_k)·(t_{k+1} - t_k)/(b_{k+1} - b_k) for
     b_k <= u <= b_{k+1} (numpy.interp); outside [b_0, b_{N-1}] 'clip' gives the end value and
@@ -133,12 +128,6 @@ class Lookup1D(Block):
 class Lookup2D(Block):
     """2-D lookup table with bilinear interpolation (Simulink's 2-D Lookup Table), elementwise.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u_row | in | any (n) | yes | row input, looked up in ``row_breakpoints`` |
-    | u_col | in | n | yes | column input, looked up in ``col_breakpoints`` |
-    | y | out | n | | table output |
-
     Equations: inputs are first clipped to [r_0, r_{R-1}] and [c_0, c_{C-1}]; with
     r_i <= u_row <= r_{i+1}, c_j <= u_col <= c_{j+1}, f = (u_row - r_i)/(r_{i+1} - r_i) and
     g = (u_col - c_j)/(c_{j+1} - c_j):
@@ -152,7 +141,10 @@ class Lookup2D(Block):
         "col_breakpoints": Param("vector", required=True, doc="breakpoints of u_col, strictly increasing"),
         "table": Param("matrix", required=True, doc="table values, one row per row breakpoint"),
     }
-    inputs = {"u_row": In(doc="row input"), "u_col": In(width="u_row", doc="column input")}
+    inputs = {
+        "u_row": In(doc="row input, looked up in ``row_breakpoints``"),
+        "u_col": In(width="u_row", doc="column input, looked up in ``col_breakpoints``"),
+    }
     outputs = {"y": Out(width="u_row", doc="table output")}
 
     def __init__(self, name, values):

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import math
 
-from blocksim.block import Block, In, Out, Param, WidthError
+import numpy as np
+
+from blocksim.block import Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
 
@@ -11,18 +13,13 @@ from blocksim.registry import register
 class Gain(Block):
     """Elementwise gain.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input |
-    | y | out | n | | output |
-
     Equations: y_i = k · u_i (``k`` a scalar, or one gain per element).
     """
 
     type_name = "math.Gain"
     params = {"k": Param("vector", 1.0, doc="gain, scalar or one per element")}
-    inputs = {"u": In()}
-    outputs = {"y": Out(width="u")}
+    inputs = {"u": In(doc="input")}
+    outputs = {"y": Out(width="u", doc="output")}
 
     def configure(self, in_widths):
         w = in_widths.get("u")
@@ -32,7 +29,6 @@ class Gain(Block):
         return {"y": w}
 
     def pack(self):
-        import numpy as np
         w = self.in_widths.get("u", 1)
         return np.broadcast_to(self.values["k"], (w,)).astype(float).copy()
 
@@ -46,27 +42,21 @@ class Gain(Block):
 class Sum(Block):
     """Sum of inputs with signs (Simulink's Sum with a list of signs such as ``"+-"``).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 … uN | in | n (all equal) | yes | one port per character of ``signs`` |
-    | y | out | n | | signed sum |
-
     Equations: y = Σ_j s_j · u_j with s_j = +1 for '+' and -1 for '-'.
     """
 
     type_name = "math.Sum"
     params = {"signs": Param("str", "++", structural=True, doc="one '+' or '-' per input port")}
-    outputs = {"y": Out(width="u1")}
+    outputs = {"y": Out(width="u1", doc="signed sum")}
 
     def input_ports(self):
         signs = self.values["signs"]
         if not signs or any(c not in "+-" for c in signs):
-            from blocksim.block import ParamError
             raise ParamError(f"parameter 'signs' must be a string of '+' and '-', got {signs!r}")
-        return {f"u{j + 1}": In(width="u1") for j in range(len(signs))}
+        return {f"u{j + 1}": In(width="u1", doc=f"term {j + 1}, sign '{signs[j]}' (one port per character of "
+                                                "``signs``)") for j in range(len(signs))}
 
     def pack(self):
-        import numpy as np
         return np.array([1.0 if c == "+" else -1.0 for c in self.values["signs"]])
 
     @staticmethod
@@ -83,11 +73,6 @@ class Sum(Block):
 class Product(Block):
     """Elementwise product and quotient of inputs (Simulink's Product/Divide with ``ops`` such as ``"*/"``).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 … uN | in | n (all equal) | yes | one port per character of ``ops`` |
-    | y | out | n | | elementwise product |
-
     Equations: y_i = Π_j u_j,i^(e_j) with e_j = +1 for '*' and -1 for '/' (a single '/' gives
     1/u). The product starts from 1 and multiplies or divides in port order; division follows
     IEEE 754 (x/0 = ±inf, 0/0 = NaN), it never raises.
@@ -95,17 +80,16 @@ class Product(Block):
 
     type_name = "math.Product"
     params = {"ops": Param("str", "**", structural=True, doc="one '*' or '/' per input port")}
-    outputs = {"y": Out(width="u1")}
+    outputs = {"y": Out(width="u1", doc="elementwise product")}
 
     def input_ports(self):
         ops = self.values["ops"]
         if not ops or any(c not in "*/" for c in ops):
-            from blocksim.block import ParamError
             raise ParamError(f"parameter 'ops' must be a string of '*' and '/', got {ops!r}")
-        return {f"u{j + 1}": In(width="u1") for j in range(len(ops))}
+        return {f"u{j + 1}": In(width="u1", doc=f"operand {j + 1}, '{ops[j]}' (one port per character of ``ops``)")
+                for j in range(len(ops))}
 
     def pack(self):
-        import numpy as np
         return np.array([1.0 if c == "*" else -1.0 for c in self.values["ops"]])
 
     @staticmethod
@@ -133,11 +117,6 @@ MATH_FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "log10", "sqrt", "abs", "sq
 class MathFunction(Block):
     """Elementwise mathematical function chosen by name.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input |
-    | y | out | n | | f(u), element by element |
-
     Equations: y_i = f(u_i) with f one of sin, cos, tan, exp, log (natural), log10, sqrt, abs,
     square (u²), reciprocal (1/u), tanh, sign (−1, 0 or +1; NaN stays NaN), floor, ceil, atan.
     Out-of-domain inputs give IEEE results (log 0 = −inf, log(−1) = NaN, sqrt(−1) = NaN,
@@ -146,11 +125,10 @@ class MathFunction(Block):
 
     type_name = "math.MathFunction"
     params = {"function": Param("choice", "sin", choices=MATH_FUNCTIONS, structural=True, doc="the function applied")}
-    inputs = {"u": In()}
-    outputs = {"y": Out(width="u")}
+    inputs = {"u": In(doc="input")}
+    outputs = {"y": Out(width="u", doc="f(u), element by element")}
 
     def pack(self):
-        import numpy as np
         return np.array([float(MATH_FUNCTIONS.index(self.values["function"]))])
 
     @staticmethod
@@ -212,19 +190,14 @@ class MathFunction(Block):
 class Saturation(Block):
     """Clamp the input between a lower and an upper limit.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input |
-    | y | out | n | | clamped input |
-
     Equations: y_i = min(max(u_i, lower), upper) (NaN passes through).
     """
 
     type_name = "math.Saturation"
     params = {"lower": Param("float", -0.5, doc="lower limit"),
               "upper": Param("float", 0.5, doc="upper limit, >= lower")}
-    inputs = {"u": In()}
-    outputs = {"y": Out(width="u")}
+    inputs = {"u": In(doc="input")}
+    outputs = {"y": Out(width="u", doc="clamped input")}
 
     def __init__(self, name, values):
         super().__init__(name, values)
@@ -233,11 +206,9 @@ class Saturation(Block):
     def _check(self):
         lo, hi = self.values["lower"], self.values["upper"]
         if lo > hi:
-            from blocksim.block import ParamError
             raise ParamError(f"parameter 'lower' = {lo:g} must be <= 'upper' = {hi:g}")
 
     def pack(self):
-        import numpy as np
         self._check()
         return np.array([self.values["lower"], self.values["upper"]], dtype=float)
 
@@ -259,11 +230,6 @@ class Saturation(Block):
 class RateLimiter(Block):
     """Limit the rate of change of a signal (discrete: the step is the block's sample period).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input |
-    | y | out | n | | rate-limited output |
-
     Equations: at each hit, with T = the sample period and z the previous output
     (z = initial before the first hit):
     y = z + clamp(u − z, falling_per_s · T, rising_per_s · T); then z ← y.
@@ -273,8 +239,8 @@ class RateLimiter(Block):
     params = {"rising_per_s": Param("float", 1.0, min=0.0, unit="1/s", doc="largest rise per second, >= 0"),
               "falling_per_s": Param("float", -1.0, max=0.0, unit="1/s", doc="largest fall per second, <= 0"),
               "initial": Param("float", 0.0, doc="previous output before the first hit")}
-    inputs = {"u": In()}
-    outputs = {"y": Out(width="u")}
+    inputs = {"u": In(doc="input")}
+    outputs = {"y": Out(width="u", doc="rate-limited output")}
     discrete_states = True
 
     def configure(self, in_widths):
@@ -285,12 +251,10 @@ class RateLimiter(Block):
         return out
 
     def pack(self):
-        import numpy as np
         v = self.values
         return np.array([v["rising_per_s"], v["falling_per_s"], v["initial"], self.period_s], dtype=float)
 
     def initial_z(self, seed):
-        import numpy as np
         return np.full(self.n_z, self.values["initial"], dtype=float)
 
     @staticmethod

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blocksim.block import CONSTANT, Block, Out, Param
+from blocksim.block import CONSTANT, Block, Out, Param, WidthError
 from blocksim.registry import register
 
 
@@ -11,24 +11,19 @@ from blocksim.registry import register
 class Inport(Block):
     """External input: a value written from Python with ``Simulation.set_input``; held between writes.
 
-    | port | direction | width | description |
-    |---|---|---|---|
-    | y | out | ``width`` | the value last written (``value`` after reset) |
-
     Equations: y = value written from outside.
     """
 
     type_name = "ports.Inport"
     params = {"width": Param("int", 1, min=1, structural=True, doc="signal width"),
               "value": Param("vector", 0.0, doc="value after reset (scalar or one per element)")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the value last written (``value`` after reset)")}
     sample_time = CONSTANT
     external = True
 
     def configure(self, in_widths):
         w = self.values["width"]
         if self.values["value"].size not in (1, w):
-            from blocksim.block import WidthError
             raise WidthError("value", f"'value' has {self.values['value'].size} elements, width is {w}")
         return {"y": w}
 

@@ -3,7 +3,8 @@ secondary windings, H-bridge (4-quadrant converter) that turns into a diode brid
 pulses are blocked, sinusoidal PWM, and the DC link with its support capacitor and the
 optional 100 Hz series-resonant filter.
 
-The equations are those of ``shared/crh5-model.md`` section 4 (switching model). Signs: a
+The equations are those of docs/crh5.md, sections 'Transformer', 'Rectifiers and SPWM' and
+'DC link and filter' (the switching model). Signs: a
 winding current is positive from the grid into the converter; ``u_ab`` is the converter's AC
 terminal voltage; a DC current is positive into the DC link.
 
@@ -23,23 +24,13 @@ import numpy as np
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
-from .discrete import _period
+from .helpers import port_offsets, sample_period
 
 
 @register
 class Transformer(Block):
     """Traction transformer: ideal ratio plus, per secondary winding, its leakage inductance
     and resistance (referred to the secondary); the winding currents are its states.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u_grid | in | 1 | yes | catenary (primary) voltage, V |
-    | vcb | in | 1 | yes | main breaker closed (> 0.5) or open |
-    | u_ab | in | n | no | converter AC voltage of each winding, V |
-    | diode | in | n | no | 1 where that converter's pulses are blocked (diode bridge) |
-    | e | out | n | | secondary emf of each winding, V |
-    | i | out | n | | winding currents, A (into the converter) |
-    | i_primary | out | 1 | | primary (pantograph) current, A |
 
     Equations (winding k, ratio r = U_primary / U_secondary):
     e_k = vcb · u_grid / r;  L_n di_k/dt = e_k − R_n i_k − u_ab,k;  i_primary = Σ_k i_k / r.
@@ -57,15 +48,15 @@ class Transformer(Block):
         "i0_a": Param("vector", 0.0, unit="A", doc="initial winding currents, scalar or one per winding"),
     }
     inputs = {
-        "u_grid": In(width=1, doc="catenary voltage, V"),
-        "vcb": In(width=1, doc="breaker closed (> 0.5)"),
-        "u_ab": In(feedthrough=False, doc="converter AC voltages, V"),
-        "diode": In(width="u_ab", feedthrough=False, doc="1 where the pulses are blocked"),
+        "u_grid": In(width=1, doc="catenary (primary) voltage, V"),
+        "vcb": In(width=1, doc="main breaker closed (> 0.5) or open"),
+        "u_ab": In(feedthrough=False, doc="converter AC voltage of each winding, V"),
+        "diode": In(width="u_ab", feedthrough=False, doc="1 where that converter's pulses are blocked (diode bridge)"),
     }
     outputs = {
-        "e": Out(width="u_ab", unit="V", doc="secondary emf per winding"),
-        "i": Out(width="u_ab", unit="A", doc="winding currents"),
-        "i_primary": Out(width=1, unit="A", doc="primary current"),
+        "e": Out(width="u_ab", unit="V", doc="secondary emf of each winding"),
+        "i": Out(width="u_ab", unit="A", doc="winding currents (into the converter)"),
+        "i_primary": Out(width=1, unit="A", doc="primary (pantograph) current"),
     }
     sample_time = CONTINUOUS
 
@@ -91,35 +82,40 @@ class Transformer(Block):
     def output(t, x, z, u, p, y):
         n = x.size
         e = 0.0
-        if u[1] > 0.5:
-            e = u[0] / p[0]
+        if u[_TR_VCB] > 0.5:
+            e = u[_TR_U_GRID] / p[_TR_RATIO]
         acc = 0.0
         for k in range(n):
             y[k] = e
             y[n + k] = x[k]
             acc += x[k]
-        y[2 * n] = acc / p[0]
+        y[2 * n] = acc / p[_TR_RATIO]
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
         n = x.size
-        closed = u[1] > 0.5
-        e = u[0] / p[0]
+        closed = u[_TR_VCB] > 0.5
+        e = u[_TR_U_GRID] / p[_TR_RATIO]
         for k in range(n):
             if closed:
-                dx[k] = (e - p[2] * x[k] - u[2 + k]) / p[1]
+                dx[k] = (e - p[_TR_R] * x[k] - u[_TR_U_AB + k]) / p[_TR_L]
             else:
                 dx[k] = 0.0
 
     @staticmethod
     def project(t, x, z, u, p, x0):
         n = x.size
-        closed = u[1] > 0.5
+        closed = u[_TR_VCB] > 0.5
         for k in range(n):
             if not closed:
                 x[k] = 0.0
-            elif u[2 + n + k] > 0.5 and x0[k] * x[k] < 0.0:
+            elif u[_TR_U_AB + n + k] > 0.5 and x0[k] * x[k] < 0.0:
                 x[k] = 0.0
+
+
+# positions in the transformer's u (diode[k] is at _TR_U_AB + n + k) and p
+_TR_U_GRID, _TR_VCB, _TR_U_AB = port_offsets(Transformer.inputs, "u_grid", "vcb", "u_ab")
+_TR_RATIO, _TR_L, _TR_R = range(3)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -151,17 +147,6 @@ def _blocked(s: float, i: float, e: float, udc: float) -> tuple[float, float]:
 class HBridge(Block):
     """Single-phase H-bridge (4-quadrant converter) with antiparallel diodes, ideal switches.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | gates | in | 2 | yes | fraction of the step the upper switch of leg a, of leg b is on (0 or 1 from a sampled PWM) |
-    | enable | in | 1 | yes | pulses released (> 0.5); blocked: a diode bridge |
-    | i | in | 1 | yes | AC current into the bridge, A |
-    | e | in | 1 | yes | emf behind the winding, V (sets the voltage while blocked at i = 0) |
-    | udc | in | 1 | yes | DC-link voltage, V |
-    | u_ab | out | 1 | | AC terminal voltage, V |
-    | i_dc | out | 1 | | current into the DC link, A |
-    | diode | out | 1 | | 1 while the pulses are blocked |
-
     Equations. Pulses released: S = S_a − S_b ∈ {−1, 0, 1} (in [−1, 1], the step's mean, for
     ``power.SPWM`` with interpolated edges); u_ab = S·u_dc; i_dc = S·i.
     Pulses blocked (diodes only): the conduction sign s is decided once per base step, at its
@@ -177,16 +162,17 @@ class HBridge(Block):
     type_name = "power.HBridge"
     params: dict = {}
     inputs = {
-        "gates": In(width=2, doc="S_a, S_b"),
-        "enable": In(width=1, doc="pulses released"),
-        "i": In(width=1, doc="AC current, A"),
-        "e": In(width=1, doc="winding emf, V"),
+        "gates": In(width=2, doc="fraction of the step the upper switch of leg a, of leg b is on "
+                                 "(0 or 1 from a sampled PWM)"),
+        "enable": In(width=1, doc="pulses released (> 0.5); blocked: a diode bridge"),
+        "i": In(width=1, doc="AC current into the bridge, A"),
+        "e": In(width=1, doc="emf behind the winding, V (sets the voltage while blocked at i = 0)"),
         "udc": In(width=1, doc="DC-link voltage, V"),
     }
     outputs = {
         "u_ab": Out(width=1, unit="V", doc="AC terminal voltage"),
-        "i_dc": Out(width=1, unit="A", doc="DC-side current"),
-        "diode": Out(width=1, doc="pulses blocked"),
+        "i_dc": Out(width=1, unit="A", doc="current into the DC link"),
+        "diode": Out(width=1, doc="1 while the pulses are blocked"),
     }
     sample_time = INHERITED
 
@@ -197,37 +183,31 @@ class HBridge(Block):
     # u = [S_a, S_b, enable, i, e, udc]; z = [conduction sign while blocked: -1, 0, +1]
     @staticmethod
     def output(t, x, z, u, p, y):
-        udc = u[5]
-        i = u[3]
-        if u[2] > 0.5:
-            s = u[0] - u[1]
-            y[0] = s * udc
-            y[1] = s * i
-            y[2] = 0.0
+        udc = u[_HB_UDC]
+        i = u[_HB_I]
+        if u[_HB_ENABLE] > 0.5:
+            s = u[_HB_GATES] - u[_HB_GATES + 1]
+            y[_BR_U_AB] = s * udc
+            y[_BR_I_DC] = s * i
+            y[_BR_DIODE] = 0.0
         else:
-            y[0], y[1] = _blocked(z[0], i, u[4], udc)
-            y[2] = 1.0
+            y[_BR_U_AB], y[_BR_I_DC] = _blocked(z[0], i, u[_HB_E], udc)
+            y[_BR_DIODE] = 1.0
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        z[0] = _conduction(u[3], u[4], u[5])
+        z[0] = _conduction(u[_HB_I], u[_HB_E], u[_HB_UDC])
+
+
+_HB_GATES, _HB_ENABLE, _HB_I, _HB_E, _HB_UDC = port_offsets(HBridge.inputs, "gates", "enable", "i", "e", "udc")
+_BR_U_AB, _BR_I_DC, _BR_DIODE = port_offsets(HBridge.outputs, "u_ab", "i_dc", "diode")   # both bridges
 
 
 @register
 class AveragedHBridge(Block):
     """Averaged model of an H-bridge with its PWM: the switching function replaced by the
-    modulating signal (crh5-model.md §4, "averaged model"); no carrier harmonics.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | m | in | 1 | yes | modulating signal, clipped to −1…1 |
-    | enable | in | 1 | yes | pulses released (> 0.5); blocked: a diode bridge |
-    | i | in | 1 | yes | AC current into the bridge, A |
-    | e | in | 1 | yes | emf behind the winding, V |
-    | udc | in | 1 | yes | DC-link voltage, V |
-    | u_ab | out | 1 | | AC terminal voltage, V |
-    | i_dc | out | 1 | | current into the DC link, A |
-    | diode | out | 1 | | 1 while the pulses are blocked |
+    modulating signal (docs/crh5.md, section 'Rectifiers and SPWM', "averaged model"); no carrier
+    harmonics.
 
     Equations: released: u_ab = m·u_dc, i_dc = m·i (m clipped to [−1, 1]); blocked: as
     ``power.HBridge`` (conduction sign held over each base step). It has the same ports as the
@@ -238,10 +218,10 @@ class AveragedHBridge(Block):
     type_name = "power.AveragedHBridge"
     params: dict = {}
     inputs = {
-        "m": In(width=1, doc="modulating signal"),
-        "enable": In(width=1, doc="pulses released"),
-        "i": In(width=1, doc="AC current, A"),
-        "e": In(width=1, doc="winding emf, V"),
+        "m": In(width=1, doc="modulating signal, clipped to −1…1"),
+        "enable": In(width=1, doc="pulses released (> 0.5); blocked: a diode bridge"),
+        "i": In(width=1, doc="AC current into the bridge, A"),
+        "e": In(width=1, doc="emf behind the winding, V"),
         "udc": In(width=1, doc="DC-link voltage, V"),
     }
     outputs = HBridge.outputs
@@ -254,20 +234,23 @@ class AveragedHBridge(Block):
     # u = [m, enable, i, e, udc]; z = [conduction sign while blocked]
     @staticmethod
     def output(t, x, z, u, p, y):
-        udc = u[4]
-        i = u[2]
-        if u[1] > 0.5:
-            m = min(max(u[0], -1.0), 1.0)
-            y[0] = m * udc
-            y[1] = m * i
-            y[2] = 0.0
+        udc = u[_AB_UDC]
+        i = u[_AB_I]
+        if u[_AB_ENABLE] > 0.5:
+            m = min(max(u[_AB_M], -1.0), 1.0)
+            y[_BR_U_AB] = m * udc
+            y[_BR_I_DC] = m * i
+            y[_BR_DIODE] = 0.0
         else:
-            y[0], y[1] = _blocked(z[0], i, u[3], udc)
-            y[2] = 1.0
+            y[_BR_U_AB], y[_BR_I_DC] = _blocked(z[0], i, u[_AB_E], udc)
+            y[_BR_DIODE] = 1.0
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        z[0] = _conduction(u[2], u[3], u[4])
+        z[0] = _conduction(u[_AB_I], u[_AB_E], u[_AB_UDC])
+
+
+_AB_M, _AB_ENABLE, _AB_I, _AB_E, _AB_UDC = port_offsets(AveragedHBridge.inputs, "m", "enable", "i", "e", "udc")
 
 
 _PWM_MODES = ("unipolar", "bipolar")
@@ -310,12 +293,6 @@ def _fraction_below(m: float, ph0: float, dph: float) -> float:
 class SPWM(Block):
     """Sinusoidal PWM of one H-bridge: the modulating signal compared with a triangular carrier.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | m | in | 1 | yes | modulating signal (modulation index times the reference waveform), −1…1 |
-    | gates | out | 2 | | S_a, S_b for ``power.HBridge`` |
-    | carrier | out | 1 | | the carrier c(t) |
-
     Equations: phase φ = frac(f_c·t + shift/360); triangle c = 1 − 4|φ − 1/2| ∈ [−1, 1]
     (−1 at φ = 0, +1 at φ = 1/2). Unipolar (3-level): S_a = [m > c], S_b = [−m > c],
     u_ab ∈ {−u_dc, 0, u_dc}, first carrier group at 2 f_c. Bipolar (2-level): S_a = [m > c],
@@ -343,14 +320,17 @@ class SPWM(Block):
                              doc="false: gates 0/1 from m and c at the step's start (edges on the step grid); "
                                  "true: the fraction of the step each gate is on (edges inside the step)"),
     }
-    inputs = {"m": In(width=1, doc="modulating signal")}
-    outputs = {"gates": Out(width=2, doc="S_a, S_b"), "carrier": Out(width=1, doc="carrier")}
+    inputs = {"m": In(width=1, doc="modulating signal (modulation index times the reference waveform), −1…1")}
+    outputs = {
+        "gates": Out(width=2, doc="S_a, S_b for ``power.HBridge``"),
+        "carrier": Out(width=1, doc="the carrier c(t)"),
+    }
     sample_time = INHERITED
 
     def pack(self):
         v = self.values
         interpolated = bool(v["interpolate"])
-        ts = _period(self) if interpolated else 0.0
+        ts = sample_period(self) if interpolated else 0.0
         if interpolated and not v["f_carrier_hz"] * ts < 0.5:
             raise ParamError(f"parameter 'interpolate': edges inside the step need f_carrier_hz · sample period < 1/2, "
                              f"got {v['f_carrier_hz']:g} Hz · {ts:g} s")
@@ -360,34 +340,30 @@ class SPWM(Block):
     # p = [f_c, shift as a fraction of the period, mode, interpolated, T]; y = [S_a, S_b, c]
     @staticmethod
     def output(t, x, z, u, p, y):
-        ph = p[0] * t + p[1]
+        ph = p[_PWM_F] * t + p[_PWM_SHIFT]
         ph -= math.floor(ph)
         c = _triangle(ph)
         m = u[0]
-        unipolar = p[2] == 0.0
-        if p[3] != 0.0:
-            dph = p[0] * p[4]
+        unipolar = p[_PWM_MODE] == 0.0
+        if p[_PWM_INTERPOLATED] != 0.0:
+            dph = p[_PWM_F] * p[_PWM_T]
             sa = _fraction_below(m, ph, dph)
             sb = _fraction_below(-m, ph, dph) if unipolar else 1.0 - sa
         else:
             sa = 1.0 if m > c else 0.0
             sb = (1.0 if -m > c else 0.0) if unipolar else 1.0 - sa
-        y[0] = sa
-        y[1] = sb
-        y[2] = c
+        y[_PWM_GATES] = sa
+        y[_PWM_GATES + 1] = sb
+        y[_PWM_CARRIER] = c
+
+
+_PWM_F, _PWM_SHIFT, _PWM_MODE, _PWM_INTERPOLATED, _PWM_T = range(5)
+_PWM_GATES, _PWM_CARRIER = port_offsets(SPWM.outputs, "gates", "carrier")
 
 
 @register
 class DCLink(Block):
     """DC link: support capacitor and the optional series-resonant (100 Hz) filter branch.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | i_in | in | any | no | currents into the link from the converters (summed), A |
-    | i_load | in | 1 | no | load current drawn from the link, A |
-    | udc | out | 1 | | DC-link voltage, V |
-    | i_filter | out | 1 | | current into the LC branch, A (0 without the filter) |
-    | u_c2 | out | 1 | | voltage of the filter capacitor, V (= udc without the filter) |
 
     Equations: C_d du_dc/dt = Σ i_in − i_f − i_load − i_ch, where the braking chopper
     draws i_ch = u_dc/R_ch while u_dc > chopper_on_v (CRH5's CHF1/CHF2 dissipate braking energy
@@ -408,11 +384,11 @@ class DCLink(Block):
         "chopper_on_v": Param("float", math.inf, unit="V", doc="braking chopper conducts above this voltage"),
         "chopper_r_ohm": Param("float", 4.0, unit="ohm", min=1e-6, doc="braking chopper resistance"),
     }
-    inputs = {"i_in": In(feedthrough=False, doc="converter DC currents, A"),
-              "i_load": In(width=1, feedthrough=False, doc="load current, A")}
+    inputs = {"i_in": In(feedthrough=False, doc="currents into the link from the converters (summed), A"),
+              "i_load": In(width=1, feedthrough=False, doc="load current drawn from the link, A")}
     outputs = {"udc": Out(width=1, unit="V", doc="DC-link voltage"),
-               "i_filter": Out(width=1, unit="A", doc="filter current"),
-               "u_c2": Out(width=1, unit="V", doc="filter capacitor voltage")}
+               "i_filter": Out(width=1, unit="A", doc="current into the LC branch (0 without the filter)"),
+               "u_c2": Out(width=1, unit="V", doc="voltage of the filter capacitor (= udc without the filter)")}
     sample_time = CONTINUOUS
 
     def __init__(self, name, values):
@@ -430,24 +406,29 @@ class DCLink(Block):
     # x = [udc, i_f, u_c2] (or [udc]); u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2, U_ch, R_ch]
     @staticmethod
     def output(t, x, z, u, p, y):
-        y[0] = x[0]
+        y[_DC_UDC] = x[_DC_X_UDC]
         if x.size == 3:
-            y[1] = x[1]
-            y[2] = x[2]
+            y[_DC_I_FILTER] = x[_DC_X_IF]
+            y[_DC_U_C2] = x[_DC_X_UC2]
         else:
-            y[1] = 0.0
-            y[2] = x[0]
+            y[_DC_I_FILTER] = 0.0
+            y[_DC_U_C2] = x[_DC_X_UDC]
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
         s = -u[u.size - 1]
         for k in range(u.size - 1):
             s += u[k]
-        if x[0] > p[4]:
-            s -= x[0] / p[5]
+        if x[_DC_X_UDC] > p[_DC_CHOPPER_ON]:
+            s -= x[_DC_X_UDC] / p[_DC_CHOPPER_R]
         if x.size == 3:
-            dx[0] = (s - x[1]) / p[0]
-            dx[1] = (x[0] - x[2] - p[3] * x[1]) / p[1]
-            dx[2] = x[1] / p[2]
+            dx[_DC_X_UDC] = (s - x[_DC_X_IF]) / p[_DC_CD]
+            dx[_DC_X_IF] = (x[_DC_X_UDC] - x[_DC_X_UC2] - p[_DC_R2] * x[_DC_X_IF]) / p[_DC_L2]
+            dx[_DC_X_UC2] = x[_DC_X_IF] / p[_DC_C2]
         else:
-            dx[0] = s / p[0]
+            dx[_DC_X_UDC] = s / p[_DC_CD]
+
+
+_DC_CD, _DC_L2, _DC_C2, _DC_R2, _DC_CHOPPER_ON, _DC_CHOPPER_R = range(6)
+_DC_X_UDC, _DC_X_IF, _DC_X_UC2 = range(3)
+_DC_UDC, _DC_I_FILTER, _DC_U_C2 = port_offsets(DCLink.outputs, "udc", "i_filter", "u_c2")

@@ -6,47 +6,33 @@ import numpy as np
 from blocksim.block import Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
+from .helpers import copy_input
+
 
 @register
 class Mux(Block):
     """Concatenate the inputs into one vector.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u1 … uN | in | any (n_j) | yes | N = ``n_inputs`` ports |
-    | y | out | Σ n_j | | [u1, u2, …, uN] |
 
     Equations: y = [u1; u2; …; uN].
     """
 
     type_name = "routing.Mux"
     params = {"n_inputs": Param("int", 2, min=1, structural=True, doc="number of input ports")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="[u1, u2, …, uN]")}
 
     def input_ports(self):
-        return {f"u{j + 1}": In() for j in range(self.values["n_inputs"])}
+        return {f"u{j + 1}": In(doc=f"piece {j + 1} of y (``n_inputs`` ports)") for j in range(self.values["n_inputs"])}
 
     def configure(self, in_widths):
         widths = [in_widths.get(name) for name in self.input_ports()]
         return {"y": None if any(w is None for w in widths) else int(sum(widths))}
 
-    def pack(self):
-        return np.zeros(0)
-
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        for i in range(y.size):
-            y[i] = u[i]
+    output = staticmethod(copy_input)
 
 
 @register
 class Demux(Block):
     """Split a vector into consecutive pieces.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | Σ w_k | yes | the vector to split |
-    | y1 … yN | out | w_k | | consecutive pieces of u |
 
     Equations: y_k = u[o_k : o_k + w_k] with o_k = w_1 + … + w_{k−1}.
     The widths w_k come from ``widths`` when it is given (``n_outputs`` must then be 0 or
@@ -58,7 +44,7 @@ class Demux(Block):
     params = {"widths": Param("vector", [], structural=True, doc="width of each output (empty: equal split)"),
               "n_outputs": Param("int", 0, min=0, structural=True,
                                  doc="number of equal-width outputs (0: len(widths), or 2 without widths)")}
-    inputs = {"u": In()}
+    inputs = {"u": In(doc="the vector to split")}
 
     def __init__(self, name, values):
         super().__init__(name, values)
@@ -78,7 +64,8 @@ class Demux(Block):
         return self.values["n_outputs"] or 2
 
     def output_ports(self):
-        return {f"y{k + 1}": Out(width=1) for k in range(self._n())}
+        return {f"y{k + 1}": Out(width=1, doc=f"piece {k + 1} of u: w_{k + 1} consecutive elements")
+                for k in range(self._n())}
 
     def configure(self, in_widths):
         w = in_widths.get("u")
@@ -96,31 +83,20 @@ class Demux(Block):
             raise WidthError("u", f"input 'u' has width {w}, which does not split into {n} equal outputs")
         return {name: w // n for name in names}
 
-    def pack(self):
-        return np.zeros(0)
-
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        for i in range(y.size):
-            y[i] = u[i]
+    output = staticmethod(copy_input)
 
 
 @register
 class Selector(Block):
     """Pick elements of the input by 1-based index (Simulink's Selector).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any (n) | yes | input vector |
-    | y | out | len(indices) | | the selected elements |
-
     Equations: y_k = u[indices_k] with 1-based indices, 1 <= indices_k <= n (an index may repeat).
     """
 
     type_name = "routing.Selector"
     params = {"indices": Param("vector", [1.0], structural=True, doc="1-based indices of the selected elements")}
-    inputs = {"u": In()}
-    outputs = {"y": Out(width=1)}
+    inputs = {"u": In(doc="input vector")}
+    outputs = {"y": Out(width=1, doc="the selected elements")}
 
     def __init__(self, name, values):
         super().__init__(name, values)

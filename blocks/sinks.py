@@ -9,13 +9,9 @@ from blocksim.registry import register
 class Terminator(Block):
     """Absorb a signal that is not used elsewhere (no outputs, no computation).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | in | any | no | the ignored signal |
-
     Equations: none.
     """
 
     type_name = "sinks.Terminator"
-    inputs = {"u": In(feedthrough=False)}
+    inputs = {"u": In(feedthrough=False, doc="the ignored signal")}
     outputs = {}

@@ -16,16 +16,12 @@ _SEED_MASK = (1 << 52) - 1   # stored seeds stay exact in a float64
 class Constant(Block):
     """Constant value (a scalar or a vector).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | len(value) | | the constant |
-
     Equations: y = value.
     """
 
     type_name = "sources.Constant"
     params = {"value": Param("vector", 1.0, doc="the output value, scalar or vector")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the constant")}
     sample_time = CONSTANT
 
     def configure(self, in_widths):
@@ -47,10 +43,6 @@ class Constant(Block):
 class Step(Block):
     """Step from ``initial`` to ``final`` at ``step_time``.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | 1 | | the step signal |
-
     Equations: y = initial for t < step_time, y = final for t >= step_time.
     """
 
@@ -58,7 +50,7 @@ class Step(Block):
     params = {"step_time": Param("float", 1.0, unit="s", doc="time of the step"),
               "initial": Param("float", 0.0, doc="value before the step"),
               "final": Param("float", 1.0, doc="value from the step on")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the step signal")}
     sample_time = CONTINUOUS
 
     @staticmethod
@@ -73,10 +65,6 @@ class Step(Block):
 class Ramp(Block):
     """Ramp of constant slope starting at ``start_time``.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | 1 | | the ramp signal |
-
     Equations: y = initial_output for t < start_time,
     y = initial_output + slope · (t − start_time) for t >= start_time.
     """
@@ -85,7 +73,7 @@ class Ramp(Block):
     params = {"slope": Param("float", 1.0, unit="1/s", doc="rate of change after start_time"),
               "start_time": Param("float", 0.0, unit="s", doc="time the ramp starts"),
               "initial_output": Param("float", 0.0, doc="value before and at start_time")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the ramp signal")}
     sample_time = CONTINUOUS
 
     @staticmethod
@@ -100,10 +88,6 @@ class Ramp(Block):
 class Sine(Block):
     """Sine wave with amplitude, frequency in hertz, phase and bias.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | 1 | | the sine wave |
-
     Equations: y = amplitude · sin(2π · frequency_hz · t + phase_rad) + bias.
     """
 
@@ -112,7 +96,7 @@ class Sine(Block):
               "frequency_hz": Param("float", 1.0, unit="Hz", doc="frequency"),
               "phase_rad": Param("float", 0.0, unit="rad", doc="phase at t = 0"),
               "bias": Param("float", 0.0, doc="offset added to the wave")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the sine wave")}
     sample_time = CONTINUOUS
 
     @staticmethod
@@ -124,15 +108,11 @@ class Sine(Block):
 class Clock(Block):
     """Simulation time.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | 1 | | the current time |
-
     Equations: y = t.
     """
 
     type_name = "sources.Clock"
-    outputs = {"y": Out(width=1, unit="s")}
+    outputs = {"y": Out(width=1, unit="s", doc="the current time")}
     sample_time = CONTINUOUS
 
     @staticmethod
@@ -144,10 +124,6 @@ class Clock(Block):
 class PiecewiseLinear(Block):
     """Time profile interpolated linearly between breakpoints (a "repeating sequence" without repeat).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | 1 | | the profile value at t |
-
     Equations: with breakpoints (t_k, v_k), t_0 <= t_1 <= … <= t_{n-1}:
     y = v_0 for t <= t_0, y = v_{n-1} for t >= t_{n-1}, and
     y = v_k + (v_{k+1} − v_k) · (t − t_k) / (t_{k+1} − t_k) for t_k <= t < t_{k+1}.
@@ -158,7 +134,7 @@ class PiecewiseLinear(Block):
     type_name = "sources.PiecewiseLinear"
     params = {"times": Param("vector", [0.0, 1.0], unit="s", doc="breakpoint times, non-decreasing"),
               "values": Param("vector", [0.0, 1.0], doc="value at each breakpoint time")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="the profile value at t")}
     sample_time = CONTINUOUS
 
     def __init__(self, name, values):
@@ -221,10 +197,6 @@ def _splitmix64(x: int) -> int:
 class Random(Block):
     """Seeded random noise, uniform or Gaussian, reproducible sample by sample.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | y | out | ``width`` | | one independent sample per element at each hit |
-
     Equations: the k-th 64-bit value of the stream is
     h_k = splitmix64(s + (k + 1) · 0x9E3779B97F4A7C15) (the k-th output of a splitmix64
     generator seeded with s), and U_k = (h_k >> 11) · 2⁻⁵³ ∈ [0, 1).
@@ -245,7 +217,7 @@ class Random(Block):
               "std": Param("float", 1.0, min=0.0, doc="gaussian: standard deviation"),
               "width": Param("int", 1, min=1, structural=True, doc="signal width"),
               "seed": Param("int", 0, doc="block seed, mixed with the run seed")}
-    outputs = {"y": Out(width=1)}
+    outputs = {"y": Out(width=1, doc="one independent sample per element at each hit")}
     sample_time = INHERITED
     discrete_states = True
 

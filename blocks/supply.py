@@ -14,7 +14,7 @@ import numpy as np
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError
 from blocksim.registry import register
 
-from .discrete import _period
+from .helpers import port_offsets, sample_period
 
 
 def _sections(values: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -35,12 +35,6 @@ class Catenary(Block):
     """Catenary voltage: a 50 Hz sinusoid whose rms value follows a time profile, dead inside
     the neutral sections.
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | u | out | 1 | | instantaneous voltage, V |
-    | u_rms_kv | out | 1 | | rms value of the profile, kV (0 in a neutral section) |
-    | live | out | 1 | | 1 outside the neutral sections, 0 inside |
-
     Equations: U(t) from ``kv_rms`` at ``times_s`` (held from each time to the next with
     ``interpolation: step``, linear in between with ``linear``; the first value before the first
     time, the last after the last); u = √2·1000·U(t)·cos(2π f t + φ)·live(t);
@@ -58,8 +52,11 @@ class Catenary(Block):
         "dead_start_s": Param("vector", [], unit="s", doc="start of each neutral section"),
         "dead_end_s": Param("vector", [], unit="s", doc="end of each neutral section"),
     }
-    outputs = {"u": Out(width=1, unit="V", doc="voltage"), "u_rms_kv": Out(width=1, unit="kV", doc="rms voltage"),
-               "live": Out(width=1, doc="1 outside neutral sections")}
+    outputs = {
+        "u": Out(width=1, unit="V", doc="instantaneous voltage"),
+        "u_rms_kv": Out(width=1, unit="kV", doc="rms value of the profile (0 in a neutral section)"),
+        "live": Out(width=1, doc="1 outside the neutral sections, 0 inside"),
+    }
     sample_time = CONTINUOUS
 
     def __init__(self, name, values):
@@ -83,12 +80,12 @@ class Catenary(Block):
     # p = [f, phase, linear, m, times[m], kv[m], q, start[q], end[q]]
     @staticmethod
     def output(t, x, z, u, p, y):
-        m = int(p[3])
+        m = int(p[_CAT_M])
         kv = p[4 + m]
         for j in range(1, m):
             if t >= p[4 + j]:
                 kv = p[4 + m + j]
-            elif p[2] > 0.0 and t >= p[3 + j]:
+            elif p[_CAT_LINEAR] > 0.0 and t >= p[3 + j]:
                 t0 = p[3 + j]
                 kv = p[3 + m + j] + (p[4 + m + j] - p[3 + m + j]) * (t - t0) / (p[4 + j] - t0)
         q0 = 4 + 2 * m
@@ -97,9 +94,14 @@ class Catenary(Block):
         for j in range(q):
             if p[q0 + 1 + j] <= t < p[q0 + 1 + q + j]:
                 live = 0.0
-        y[0] = math.sqrt(2.0) * 1000.0 * kv * math.cos(2.0 * math.pi * p[0] * t + p[1]) * live
-        y[1] = kv * live
-        y[2] = live
+        y[_CAT_U] = math.sqrt(2.0) * 1000.0 * kv * math.cos(2.0 * math.pi * p[_CAT_F] * t + p[_CAT_PHASE]) * live
+        y[_CAT_U_RMS] = kv * live
+        y[_CAT_LIVE] = live
+
+
+# positions in Catenary's p (the head of its pack(); the profile and the sections follow) and y
+_CAT_F, _CAT_PHASE, _CAT_LINEAR, _CAT_M = range(4)
+_CAT_U, _CAT_U_RMS, _CAT_LIVE = port_offsets(Catenary.outputs, "u", "u_rms_kv", "live")
 
 
 # sequencer states
@@ -110,18 +112,6 @@ _RUN, _RAMP_DOWN, _OPEN, _WAIT_LOCK, _RAMP_REF, _RAMP_LOAD = 0.0, 1.0, 2.0, 3.0,
 class NeutralSectionSequencer(Block):
     """Neutral-section passing (and start-up) of one power unit: load ramp-down, pulse block,
     breaker open, re-close, wait for PLL lock, pulse release, reference ramp, load ramp-up.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | udc | in | 1 | no | measured DC-link voltage, V (start of the reference ramp) |
-    | eps | in | 1 | no | PLL phase error (normalised q voltage), for the lock test |
-    | vcb | out | 1 | | main breaker closed (1) / open (0) |
-    | pulses | out | 1 | | converter pulses released (1) / blocked (0) |
-    | power_scale | out | 1 | | fraction of the traction/braking power allowed, 0…1 |
-    | udc_ref_v | out | 1 | | DC-link voltage reference, V |
-    | hold | out | 1 | | 1 while the controllers must hold (pulses blocked) |
-    | state | out | 1 | | 0 run, 1 ramp-down, 2 open, 3 wait for lock, 4 reference ramp, 5 load ramp |
-    | open | out | 1 | | 1 while the breaker is open (to hold the PLL) |
 
     Equations (the sequence) for neutral section j (dead on [s_j, e_j)): from s_j − open_lead_s − ramp_down_s
     the power scale falls linearly to 0 at t_open = s_j − open_lead_s; then pulses are blocked
@@ -148,11 +138,17 @@ class NeutralSectionSequencer(Block):
         "start_locked": Param("bool", False, doc="start running (pulses released, full load) instead of "
                                                  "waiting for lock"),
     }
-    inputs = {"udc": In(width=1, feedthrough=False, doc="DC-link voltage, V"),
-              "eps": In(width=1, feedthrough=False, doc="PLL phase error")}
-    outputs = {"vcb": Out(width=1), "pulses": Out(width=1), "power_scale": Out(width=1),
-               "udc_ref_v": Out(width=1, unit="V"), "hold": Out(width=1), "state": Out(width=1),
-               "open": Out(width=1)}
+    inputs = {"udc": In(width=1, feedthrough=False, doc="measured DC-link voltage, V (start of the reference ramp)"),
+              "eps": In(width=1, feedthrough=False, doc="PLL phase error (normalised q voltage), for the lock test")}
+    outputs = {
+        "vcb": Out(width=1, doc="main breaker closed (1) / open (0)"),
+        "pulses": Out(width=1, doc="converter pulses released (1) / blocked (0)"),
+        "power_scale": Out(width=1, doc="fraction of the traction/braking power allowed, 0…1"),
+        "udc_ref_v": Out(width=1, unit="V", doc="DC-link voltage reference"),
+        "hold": Out(width=1, doc="1 while the controllers must hold (pulses blocked)"),
+        "state": Out(width=1, doc="0 run, 1 ramp-down, 2 open, 3 wait for lock, 4 reference ramp, 5 load ramp"),
+        "open": Out(width=1, doc="1 while the breaker is open (to hold the PLL)"),
+    }
     discrete_states = True
     sample_time = INHERITED
 
@@ -165,7 +161,7 @@ class NeutralSectionSequencer(Block):
         v = self.values
         a, b = _sections(v)
         head = [v["udc_ref_v"], v["ramp_down_s"], v["open_lead_s"], v["close_delay_s"], v["lock_eps"],
-                v["lock_time_s"], v["udc_ramp_v_s"], v["load_ramp_s"], _period(self), float(a.size)]
+                v["lock_time_s"], v["udc_ramp_v_s"], v["load_ramp_s"], sample_period(self), float(a.size)]
         return np.concatenate([head, a, b])
 
     def initial_z(self, seed):
@@ -176,58 +172,68 @@ class NeutralSectionSequencer(Block):
 
     @staticmethod
     def output(t, x, z, u, p, y):
-        s = z[0]
-        y[0] = 0.0 if s == _OPEN else 1.0
+        s = z[_SEQ_STATE]
+        y[_SEQ_Y_VCB] = 0.0 if s == _OPEN else 1.0
         blocked = s == _OPEN or s == _WAIT_LOCK
-        y[1] = 0.0 if blocked else 1.0
-        y[2] = z[4]
-        y[3] = z[3]
-        y[4] = 1.0 if blocked else 0.0
-        y[5] = s
-        y[6] = 1.0 - y[0]
+        y[_SEQ_Y_PULSES] = 0.0 if blocked else 1.0
+        y[_SEQ_Y_POWER_SCALE] = z[_SEQ_SCALE]
+        y[_SEQ_Y_UDC_REF] = z[_SEQ_REF]
+        y[_SEQ_Y_HOLD] = 1.0 if blocked else 0.0
+        y[_SEQ_Y_STATE] = s
+        y[_SEQ_Y_OPEN] = 1.0 - y[_SEQ_Y_VCB]
 
     # p = [ref, ramp_down, open_lead, close_delay, lock_eps, lock_time, ramp_rate, load_ramp, Ts, q,
     #      start[q], end[q]]
     @staticmethod
     def update(t, x, z, u, p, y):
-        ts = p[8]
-        q = int(p[9])
-        j = int(z[1])
-        s = z[0]
+        ts = p[_SEQ_T]
+        q = int(p[_SEQ_Q])
+        j = int(z[_SEQ_NEXT])
+        s = z[_SEQ_STATE]
         tn = t + ts                       # the state computed here is the one of the next hit
         t_open = math.inf
         t_close = math.inf
         if j < q:
-            t_open = p[10 + j] - p[2]
-            t_close = p[10 + q + j] + p[3]
+            t_open = p[_SEQ_STARTS + j] - p[_SEQ_OPEN_LEAD]
+            t_close = p[_SEQ_STARTS + q + j] + p[_SEQ_CLOSE_DELAY]
         if s == _RUN or s == _RAMP_LOAD or s == _RAMP_DOWN:
             if tn >= t_open:
-                z[0] = _OPEN
-                z[4] = 0.0
-            elif tn >= t_open - p[1]:
-                z[0] = _RAMP_DOWN
-                lim = (t_open - tn) / p[1] if p[1] > 0.0 else 0.0
-                z[4] = min(z[4], lim)
+                z[_SEQ_STATE] = _OPEN
+                z[_SEQ_SCALE] = 0.0
+            elif tn >= t_open - p[_SEQ_RAMP_DOWN]:
+                z[_SEQ_STATE] = _RAMP_DOWN
+                lim = (t_open - tn) / p[_SEQ_RAMP_DOWN] if p[_SEQ_RAMP_DOWN] > 0.0 else 0.0
+                z[_SEQ_SCALE] = min(z[_SEQ_SCALE], lim)
             elif s == _RAMP_LOAD:
-                z[4] = z[4] + ts / p[7] if p[7] > 0.0 else 1.0
-                if z[4] >= 1.0:
-                    z[4] = 1.0
-                    z[0] = _RUN
+                z[_SEQ_SCALE] = z[_SEQ_SCALE] + ts / p[_SEQ_LOAD_RAMP] if p[_SEQ_LOAD_RAMP] > 0.0 else 1.0
+                if z[_SEQ_SCALE] >= 1.0:
+                    z[_SEQ_SCALE] = 1.0
+                    z[_SEQ_STATE] = _RUN
         elif s == _OPEN:
             if tn >= t_close:
-                z[0] = _WAIT_LOCK
-                z[1] = j + 1.0
-                z[2] = 0.0
+                z[_SEQ_STATE] = _WAIT_LOCK
+                z[_SEQ_NEXT] = j + 1.0
+                z[_SEQ_TIMER] = 0.0
         elif s == _WAIT_LOCK:
-            if abs(u[1]) < p[4]:
-                z[2] += ts
+            if abs(u[_SEQ_U_EPS]) < p[_SEQ_LOCK_EPS]:
+                z[_SEQ_TIMER] += ts
             else:
-                z[2] = 0.0
-            if z[2] >= p[5]:
-                z[0] = _RAMP_REF
-                z[3] = min(u[0], p[0])
+                z[_SEQ_TIMER] = 0.0
+            if z[_SEQ_TIMER] >= p[_SEQ_LOCK_TIME]:
+                z[_SEQ_STATE] = _RAMP_REF
+                z[_SEQ_REF] = min(u[_SEQ_U_UDC], p[_SEQ_UDC_REF])
         elif s == _RAMP_REF:
-            z[3] += p[6] * ts
-            if z[3] >= p[0]:
-                z[3] = p[0]
-                z[0] = _RAMP_LOAD
+            z[_SEQ_REF] += p[_SEQ_RAMP_RATE] * ts
+            if z[_SEQ_REF] >= p[_SEQ_UDC_REF]:
+                z[_SEQ_REF] = p[_SEQ_UDC_REF]
+                z[_SEQ_STATE] = _RAMP_LOAD
+
+
+# positions in the sequencer's p (the order of its pack()), z (see initial_z), u and y
+(_SEQ_UDC_REF, _SEQ_RAMP_DOWN, _SEQ_OPEN_LEAD, _SEQ_CLOSE_DELAY, _SEQ_LOCK_EPS, _SEQ_LOCK_TIME, _SEQ_RAMP_RATE,
+ _SEQ_LOAD_RAMP, _SEQ_T, _SEQ_Q, _SEQ_STARTS) = range(11)
+_SEQ_STATE, _SEQ_NEXT, _SEQ_TIMER, _SEQ_REF, _SEQ_SCALE = range(5)
+_SEQ_U_UDC, _SEQ_U_EPS = port_offsets(NeutralSectionSequencer.inputs, "udc", "eps")
+(_SEQ_Y_VCB, _SEQ_Y_PULSES, _SEQ_Y_POWER_SCALE, _SEQ_Y_UDC_REF, _SEQ_Y_HOLD, _SEQ_Y_STATE,
+ _SEQ_Y_OPEN) = port_offsets(NeutralSectionSequencer.outputs, "vcb", "pulses", "power_scale", "udc_ref_v", "hold",
+                             "state", "open")

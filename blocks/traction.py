@@ -3,9 +3,9 @@ unit, and three DC-side equivalents of the traction inverter/motor load.
 
 ``traction.TrainModel`` turns a speed demand, the track gradient, a power-enable fraction and
 the catenary voltage into the train's speed and the DC-link power of one power unit (one motor
-car: one 4QC pair on one DC link), following the traction calculation of
-``shared/crh5-model.md`` §8 with the CRH5 defaults of its §2. The three load blocks turn that
-power into the current drawn from the DC link (load options 1–3 of §4):
+car: one 4QC pair on one DC link), following the traction calculation and with the CRH5
+defaults of docs/crh5.md, section 'Train and load'. The three load blocks turn that power into
+the current drawn from the DC link (the three DC-side load models of the same section):
 
 | block | current drawn | small-signal behaviour at the operating point |
 |---|---|---|
@@ -26,6 +26,8 @@ import numpy as np
 from blocksim.block import CONTINUOUS, INHERITED, Block, In, Out, Param, ParamError
 from blocksim.registry import register
 
+from .helpers import port_offsets
+
 #: standard gravity used by the gradient resistance, m/s² (M·g/1000 = 4.905 kN per ‰ for 500 t)
 G_M_S2 = 9.81
 
@@ -41,24 +43,24 @@ def _forces(v_state: float, speed_ref_kmh: float, gradient_permille: float, powe
     v = max(v_state, 0.0)
     v_ref = max(speed_ref_kmh, 0.0) / 3.6
     s = min(max(power_scale, 0.0), 1.0)
-    d = min(max(line_kv, 0.0) / p[12], 1.0)
-    resist = p[2] + (p[3] + p[4] * v) * v
-    grade = p[1] * gradient_permille
-    demand = p[0] * p[11] * (v_ref - v) + resist + grade
+    d = min(max(line_kv, 0.0) / p[_TM_LINE_KV_FULL], 1.0)
+    resist = p[_TM_DAVIS_A] + (p[_TM_DAVIS_B] + p[_TM_DAVIS_C] * v) * v
+    grade = p[_TM_GRADE_PER_PERMILLE] * gradient_permille
+    demand = p[_TM_INERTIA] * p[_TM_SPEED_GAIN] * (v_ref - v) + resist + grade
     sf = s
-    if p[14] != 0.0:
+    if p[_TM_PRODUCT] != 0.0:
         sf = 1.0
     if demand >= 0.0:
-        fe = min(demand, sf * p[5])
-        plim = sf * d * p[7]
+        fe = min(demand, sf * p[_TM_F_MAX])
+        plim = sf * d * p[_TM_P_MAX]
         if fe * v > plim:
             fe = plim / v
     else:
-        fe = max(demand, -sf * p[6])
-        plim = sf * d * p[8]
+        fe = max(demand, -sf * p[_TM_FB_MAX])
+        plim = sf * d * p[_TM_PB_MAX]
         if -fe * v > plim:
             fe = -plim / v
-    if p[14] != 0.0:
+    if p[_TM_PRODUCT] != 0.0:
         fe = s * fe
     return v, fe, demand, resist, grade
 
@@ -66,17 +68,6 @@ def _forces(v_state: float, speed_ref_kmh: float, gradient_permille: float, powe
 @register
 class TrainModel(Block):
     """Longitudinal train dynamics (CRH5-like EMU) giving the DC-link power of one power unit.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | speed_ref_kmh | in | 1 | yes | speed demand of the driver/ATO, km/h (negative values are taken as 0) |
-    | gradient_permille | in | 1 | yes | track gradient i, ‰, + uphill |
-    | power_scale | in | 1 | yes | fraction of traction/braking allowed, 0..1 (1 normally, 0 in a neutral section) |
-    | line_kv | in | 1 | yes | catenary rms voltage, kV (derates the power limit below ``line_kv_full``) |
-    | p_dc_w | out | 1 | | DC-link power of ONE power unit, W (+ traction, − regeneration) |
-    | speed_kmh | out | 1 | | train speed, km/h |
-    | force_n | out | 1 | | applied electric tractive (+) / braking (−) force at the wheels, N (no friction) |
-    | p_wheel_w | out | 1 | | wheel power of the whole train, W: force_n · v |
 
     Equations. One continuous state, the speed v in m/s (v(0) = v0_kmh/3.6); v⁺ = max(v, 0).
     The longitudinal dynamics of a point mass on a gradient, in the Chinese traction-calculation
@@ -164,26 +155,24 @@ class TrainModel(Block):
                                 "'product': it multiplies the applied force"),
     }
     inputs = {
-        "speed_ref_kmh": In(width=1, doc="speed demand, km/h"),
-        "gradient_permille": In(width=1, doc="gradient, ‰, + uphill"),
-        "power_scale": In(width=1, doc="fraction of traction/braking allowed, 0..1"),
-        "line_kv": In(width=1, doc="catenary rms voltage, kV"),
+        "speed_ref_kmh": In(width=1, doc="speed demand of the driver/ATO, km/h (negative values are taken as 0)"),
+        "gradient_permille": In(width=1, doc="track gradient i, ‰, + uphill"),
+        "power_scale": In(width=1, doc="fraction of traction/braking allowed, 0..1 "
+                                       "(1 normally, 0 in a neutral section)"),
+        "line_kv": In(width=1, doc="catenary rms voltage, kV (derates the power limit below ``line_kv_full``)"),
     }
     outputs = {
-        "p_dc_w": Out(width=1, unit="W", doc="DC-link power of one power unit"),
+        "p_dc_w": Out(width=1, unit="W", doc="DC-link power of ONE power unit (+ traction, − regeneration)"),
         "speed_kmh": Out(width=1, unit="km/h", doc="train speed"),
-        "force_n": Out(width=1, unit="N", doc="applied electric tractive/braking force"),
-        "p_wheel_w": Out(width=1, unit="W", doc="wheel power of the whole train"),
+        "force_n": Out(width=1, unit="N",
+                       doc="applied electric tractive (+) / braking (−) force at the wheels (no friction)"),
+        "p_wheel_w": Out(width=1, unit="W", doc="wheel power of the whole train: force_n · v"),
     }
     sample_time = CONTINUOUS
 
     def __init__(self, name, values):
         super().__init__(name, values)
         self.n_x = 1
-
-    def configure(self, in_widths):
-        self.n_x = 1
-        return super().configure(in_widths)
 
     def pack(self):
         v = self.values
@@ -213,36 +202,41 @@ class TrainModel(Block):
     # output and derivative share the force computation (_forces, a jitted helper).
     @staticmethod
     def output(t, x, z, u, p, y):
-        v, fe, demand, resist, grade = _forces(x[0], u[0], u[1], u[2], u[3], p)
+        v, fe, demand, resist, grade = _forces(x[0], u[_TM_SPEED_REF], u[_TM_GRADIENT], u[_TM_POWER_SCALE],
+                                               u[_TM_LINE_KV], p)
         pw = fe * v
         if pw >= 0.0:
-            y[0] = pw / (p[10] * p[9])
+            y[_TM_P_DC] = pw / (p[_TM_N_UNITS] * p[_TM_ETA])
         else:
-            y[0] = pw * p[9] / p[10]
-        y[1] = 3.6 * v
-        y[2] = fe
-        y[3] = pw
+            y[_TM_P_DC] = pw * p[_TM_ETA] / p[_TM_N_UNITS]
+        y[_TM_SPEED] = 3.6 * v
+        y[_TM_FORCE] = fe
+        y[_TM_P_WHEEL] = pw
 
     @staticmethod
     def derivative(t, x, z, u, p, dx):
-        v, fe, demand, resist, grade = _forces(x[0], u[0], u[1], u[2], u[3], p)
-        ff = max(min(demand - fe, 0.0), -p[13])
+        v, fe, demand, resist, grade = _forces(x[0], u[_TM_SPEED_REF], u[_TM_GRADIENT], u[_TM_POWER_SCALE],
+                                               u[_TM_LINE_KV], p)
+        ff = max(min(demand - fe, 0.0), -p[_TM_FF_MAX])
         net = fe + ff - resist - grade
         if x[0] <= 0.0 and net < 0.0:
             dx[0] = 0.0
         else:
-            dx[0] = net / p[0]
+            dx[0] = net / p[_TM_INERTIA]
+
+
+# positions in TrainModel's p (the order of its pack()), u and y
+(_TM_INERTIA, _TM_GRADE_PER_PERMILLE, _TM_DAVIS_A, _TM_DAVIS_B, _TM_DAVIS_C, _TM_F_MAX, _TM_FB_MAX, _TM_P_MAX,
+ _TM_PB_MAX, _TM_ETA, _TM_N_UNITS, _TM_SPEED_GAIN, _TM_LINE_KV_FULL, _TM_FF_MAX, _TM_PRODUCT) = range(15)
+_TM_SPEED_REF, _TM_GRADIENT, _TM_POWER_SCALE, _TM_LINE_KV = port_offsets(
+    TrainModel.inputs, "speed_ref_kmh", "gradient_permille", "power_scale", "line_kv")
+_TM_P_DC, _TM_SPEED, _TM_FORCE, _TM_P_WHEEL = port_offsets(TrainModel.outputs, "p_dc_w", "speed_kmh", "force_n",
+                                                           "p_wheel_w")
 
 
 @register
 class ConstantPowerLoad(Block):
     """Constant-power load on a DC link (load option 1): the current that draws the power P.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | udc | in | 1 | yes | DC-link voltage, V |
-    | p_w | in | 1 | yes | load power, W (+ traction, − regeneration) |
-    | i | out | 1 | | current drawn from the DC link, A |
 
     Equations: i = P / max(u_dc, udc_min_v). Above udc_min_v the load draws exactly P
     (u_dc·i = P), with the negative incremental conductance −P/u_dc² that makes a CPL
@@ -253,23 +247,24 @@ class ConstantPowerLoad(Block):
     type_name = "traction.ConstantPowerLoad"
     params = {"udc_min_v": Param("float", 100.0, unit="V", min=1e-9,
                                  doc="voltage below which the current no longer grows (avoids i → ∞ at u_dc = 0)")}
-    inputs = {"udc": In(width=1, doc="DC-link voltage, V"), "p_w": In(width=1, doc="load power, W")}
-    outputs = {"i": Out(width=1, unit="A", doc="load current")}
+    inputs = {
+        "udc": In(width=1, doc="DC-link voltage, V"),
+        "p_w": In(width=1, doc="load power, W (+ traction, − regeneration)"),
+    }
+    outputs = {"i": Out(width=1, unit="A", doc="current drawn from the DC link")}
     sample_time = INHERITED
 
     @staticmethod
     def output(t, x, z, u, p, y):
-        y[0] = u[1] / max(u[0], p[0])
+        y[0] = u[_CPL_P] / max(u[_CPL_UDC], p[0])
+
+
+_CPL_UDC, _CPL_P = port_offsets(ConstantPowerLoad.inputs, "udc", "p_w")
 
 
 @register
 class CurrentSourceLoad(Block):
     """Current-source load on a DC link (load option 2): the current that draws P at the nominal voltage.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | p_w | in | 1 | yes | load power, W (+ traction, − regeneration) |
-    | i | out | 1 | | current drawn from the DC link, A |
 
     Equations: i = P / U_nom with U_nom = udc_nom_v. The current does not depend on the actual
     DC-link voltage, so the power drawn is P·u_dc/U_nom (exactly P at u_dc = U_nom).
@@ -277,8 +272,8 @@ class CurrentSourceLoad(Block):
 
     type_name = "traction.CurrentSourceLoad"
     params = {"udc_nom_v": Param("float", 3600.0, unit="V", min=1e-9, doc="nominal DC-link voltage U_nom")}
-    inputs = {"p_w": In(width=1, doc="load power, W")}
-    outputs = {"i": Out(width=1, unit="A", doc="load current")}
+    inputs = {"p_w": In(width=1, doc="load power, W (+ traction, − regeneration)")}
+    outputs = {"i": Out(width=1, unit="A", doc="current drawn from the DC link")}
     sample_time = INHERITED
 
     @staticmethod
@@ -289,12 +284,6 @@ class CurrentSourceLoad(Block):
 @register
 class ResistiveCurrentLoad(Block):
     """Resistance in parallel with a current source (load option 3, the Energies 2022 inverter equivalent).
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | udc | in | 1 | yes | DC-link voltage, V |
-    | p_w | in | 1 | yes | load power at the nominal voltage, W (+ traction, − regeneration) |
-    | i | out | 1 | | current drawn from the DC link, A |
 
     Equations: i = u_dc/R_eq + I_eq, with the equivalent chosen from the power P and the
     fraction f = resistive_fraction of it that the resistance takes at the nominal voltage
@@ -318,8 +307,11 @@ class ResistiveCurrentLoad(Block):
               "resistive_fraction": Param("float", 0.5, min=-1.0, max=1.0,
                                           doc="fraction f of P taken by the resistance at U_nom "
                                               "(1: resistor, 0: current source, -1: linearised CPL)")}
-    inputs = {"udc": In(width=1, doc="DC-link voltage, V"), "p_w": In(width=1, doc="load power at U_nom, W")}
-    outputs = {"i": Out(width=1, unit="A", doc="load current")}
+    inputs = {
+        "udc": In(width=1, doc="DC-link voltage, V"),
+        "p_w": In(width=1, doc="load power at the nominal voltage, W (+ traction, − regeneration)"),
+    }
+    outputs = {"i": Out(width=1, unit="A", doc="current drawn from the DC link")}
     sample_time = INHERITED
 
     def pack(self):
@@ -332,4 +324,8 @@ class ResistiveCurrentLoad(Block):
     # p = [f/U_nom², (1 − f)/U_nom]
     @staticmethod
     def output(t, x, z, u, p, y):
-        y[0] = u[1] * (p[0] * u[0] + p[1])
+        y[0] = u[_RCL_P] * (p[_RCL_G] * u[_RCL_UDC] + p[_RCL_I])
+
+
+_RCL_UDC, _RCL_P = port_offsets(ResistiveCurrentLoad.inputs, "udc", "p_w")
+_RCL_G, _RCL_I = range(2)

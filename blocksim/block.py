@@ -25,6 +25,7 @@ parameter change rewrites numbers in an array and never recompiles.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
@@ -295,7 +296,6 @@ def coerce_values(cls: type[Block], given: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for pname in given:
         if pname not in cls.params:
-            import difflib
             close = difflib.get_close_matches(pname, list(cls.params), n=3)
             hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
             known = f" (known: {', '.join(cls.params)})" if cls.params else " (it has none)"

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import inspect
 import math
+from typing import Any
 
 from . import registry
-from .block import CONSTANT, CONTINUOUS, INHERITED
+from .block import CONSTANT, CONTINUOUS, INHERITED, Block, In, Out, ParamError, WidthError, coerce_values
 
 
 def _sample_time(cls) -> str:
@@ -33,6 +34,95 @@ def _ports(cls):
     return ins or "(from parameters)" if cls.inputs or not cls.outputs else "-", outs or "-"
 
 
+def _variants(cls: type[Block]) -> list[tuple[str | None, Block]]:
+    """Instances of ``cls`` with its default parameters (label None) and with each other value of
+    one structural choice or bool parameter (or 1 for a structural int that defaults to 0), the
+    others at their defaults: together they show every port a diagram can give the block.
+    Values that cannot be built with defaults (a required parameter) are left out."""
+    trials: list[tuple[str | None, dict[str, Any]]] = [(None, {})]
+    for pname, spec in cls.params.items():
+        if not spec.structural:
+            continue
+        if spec.kind == "choice":
+            others = [c for c in spec.choices if c != spec.default]
+        elif spec.kind == "bool":
+            others = [not spec.default]
+        elif spec.kind == "int" and spec.default == 0:
+            others = [1]
+        else:
+            others = []
+        trials += [(f"{pname}: {str(v).lower() if isinstance(v, bool) else v}", {pname: v}) for v in others]
+    out = []
+    for label, given in trials:
+        try:
+            out.append((label, cls("reference", coerce_values(cls, given))))
+        except (ParamError, WidthError):
+            continue
+    return out
+
+
+def _width(w) -> str:
+    if w is None:
+        return "any"
+    if isinstance(w, str):
+        return f"as `{w}`"
+    return str(w)
+
+
+def _out_widths(block: Block) -> dict[str, int | None]:
+    """The output widths ``block.configure`` decides from the fixed input widths alone (None
+    where they depend on inputs of any width, or when configure needs those widths)."""
+    ins = {name: port.width if isinstance(port.width, int) else None for name, port in block.input_ports().items()}
+    try:
+        return block.configure(ins)
+    except (ParamError, WidthError, TypeError):
+        return {}
+
+
+def _port_rows(cls: type[Block]) -> list[str]:
+    """The port table of ``cls`` from its declarations (see :func:`_variants`). A width decided
+    in ``configure`` (a Mux's sum, a Constant's length) shows as "—" unless fixed by the
+    parameters' defaults; the description then says what it is."""
+    variants = _variants(cls)
+    buildable = bool(variants) and variants[0][0] is None
+    custom_configure = cls.configure is not Block.configure
+    decls: dict[str, dict[str, list[tuple[str | None, In | Out, int | str | None]]]] = {"in": {}, "out": {}}
+    if buildable:
+        for label, block in variants:
+            outs = _out_widths(block) if custom_configure else {}
+            for name, port in block.input_ports().items():
+                decls["in"].setdefault(name, []).append((label, port, port.width))
+            for name, port in block.output_ports().items():
+                w = port.width
+                if custom_configure and not isinstance(w, str):
+                    w = outs.get(name, w) if name in outs else w
+                    w = "—" if w is None else w
+                decls["out"].setdefault(name, []).append((label, port, w))
+    else:     # a required parameter: the class's declarations; widths set per instance are unknown
+        fixed_in = cls.input_ports is Block.input_ports
+        fixed_out = cls.output_ports is Block.output_ports and not custom_configure
+        for name, port in cls.inputs.items():
+            decls["in"][name] = [(None, port, port.width if fixed_in or isinstance(port.width, int) else "—")]
+        for name, port in cls.outputs.items():
+            decls["out"][name] = [(None, port, port.width if fixed_out else "—")]
+    rows = []
+    for direction in ("in", "out"):
+        for name, found in decls[direction].items():
+            label0, port, width = found[0]
+            doc = port.doc
+            if label0 is not None:
+                doc = f"only with {', '.join(f'`{lab}`' for lab, _, _ in found)}: {doc}"
+            ft, unit = "", getattr(port, "unit", "")
+            if direction == "in":
+                ft = "yes" if port.feedthrough else "no"
+                other = [lab for lab, p, _ in found[1:] if p.feedthrough != port.feedthrough]
+                if other:
+                    ft += f"; {'no' if port.feedthrough else 'yes'} with " + ", ".join(f"`{lab}`" for lab in other)
+            width_text = width if width == "—" else _width(width)
+            rows.append(f"| `{name}` | {direction} | {width_text} | {ft} | {unit} | {doc} |")
+    return rows
+
+
 def block_listing() -> str:
     """Every type with its ports and parameters, for a terminal."""
     lines = []
@@ -48,7 +138,8 @@ def block_listing() -> str:
 
 
 def block_reference_markdown() -> str:
-    """The whole block reference as Markdown: one section per type with its docstring tables."""
+    """The whole block reference as Markdown: one section per type with its docstring (the
+    equations) and its port and parameter tables, generated from the declarations."""
     types = registry.all_types()
     out = ["# Block reference", "",
            "Generated by `blocksim blocks --markdown`; do not edit by hand. Each block's ports, equations",
@@ -71,6 +162,12 @@ def block_reference_markdown() -> str:
         out.append(f"Default sample time: {_sample_time(cls)}."
                    + (" Has discrete states." if cls.discrete_states else ""))
         out.append("")
+        ports = _port_rows(cls)
+        if ports:
+            out.append("| port | direction | width | feedthrough | unit | description |")
+            out.append("|---|---|---|---|---|---|")
+            out += ports
+            out.append("")
         if cls.params:
             out.append("| parameter | kind | default | unit | range | description |")
             out.append("|---|---|---|---|---|---|")

@@ -4,8 +4,11 @@ numba's own ``inline='always'`` copies and re-types a callee's IR at every call 
 makes a schedule of a hundred blocks take minutes to compile. Pasting each kernel's body into
 the schedule as source instead lets numba type the whole loop once: the arguments become the
 views the schedule already holds, the kernel's local names get a per-site prefix, its module
-globals are imported under unique aliases, and an early ``return`` becomes a ``break`` out of
-a one-pass loop. A kernel that cannot be pasted this way (a ``return`` inside a loop, an
+globals are imported under unique aliases (except module-level non-negative integer constants,
+such as a block module's named port and parameter positions: they are pasted as their values,
+so that the partial evaluation below sees constant indices and the generated source reads as if
+the kernel had written the numbers), and an early ``return`` becomes a ``break`` out of a
+one-pass loop. A kernel that cannot be pasted this way (a ``return`` inside a loop, an
 assignment to an argument, a nested function) is called instead, and numba inlines its IR.
 """
 from __future__ import annotations
@@ -36,6 +39,7 @@ class KernelSource:
     globals: set[str]
     needs_loop: bool
     aliases: dict[str, str] = field(default_factory=dict)
+    constants: dict[str, int] = field(default_factory=dict)
 
 
 def parse_kernel(fn) -> KernelSource:
@@ -81,7 +85,10 @@ def parse_kernel(fn) -> KernelSource:
     for n in globals_:
         if n not in fn.__globals__:
             raise NotInlinable(f"unknown name '{n}'")
-    return KernelSource(fn.__module__, args, body, stored, globals_, needs_loop)
+    # non-negative only: a negative literal pasted into ``c ** 2`` would change its meaning
+    constants = {n: v for n in globals_ if type(v := fn.__globals__[n]) is int and v >= 0}
+    return KernelSource(fn.__module__, args, body, stored, globals_ - set(constants), needs_loop,
+                        constants=constants)
 
 
 def _check_returns_outside_loops(body: list[ast.stmt]) -> None:
@@ -97,10 +104,12 @@ def _check_returns_outside_loops(body: list[ast.stmt]) -> None:
 
 
 class _Rename(ast.NodeTransformer):
-    def __init__(self, mapping: dict[str, str]):
-        self.mapping = mapping
+    def __init__(self, mapping: dict[str, str], constants: dict[str, int]):
+        self.mapping, self.constants = mapping, constants
 
     def visit_Name(self, node: ast.Name) -> ast.AST:
+        if node.id in self.constants:
+            return ast.copy_location(ast.Constant(self.constants[node.id]), node)
         if node.id in self.mapping:
             return ast.copy_location(ast.Name(id=self.mapping[node.id], ctx=node.ctx), node)
         return node
@@ -112,11 +121,11 @@ class _Rename(ast.NodeTransformer):
 def instantiate(ks: KernelSource, prefix: str, argmap: dict[str, str], global_alias: dict[str, str],
                 indent: str) -> list[str]:
     """The kernel body as source lines at ``indent``, arguments replaced by ``argmap`` names,
-    locals prefixed, globals renamed to their aliases."""
+    locals prefixed, globals renamed to their aliases, integer constants replaced by their values."""
     mapping = {name: f"{prefix}{name}" for name in ks.locals}
     mapping.update(argmap)
     mapping.update(global_alias)
-    body = [_Rename(mapping).visit(ast.parse(ast.unparse(s)).body[0]) for s in ks.body]
+    body = [_Rename(mapping, ks.constants).visit(ast.parse(ast.unparse(s)).body[0]) for s in ks.body]
     text = "\n".join(ast.unparse(ast.fix_missing_locations(s)) for s in body) if body else "pass"
     if ks.needs_loop:
         text = f"for {prefix}once in range(1):\n" + textwrap.indent(text, "    ")

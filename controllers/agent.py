@@ -5,13 +5,14 @@ with the training hook's half that lives in the loop (exploration noise, transit
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
-from blocks.discrete import _period
+from blocks.helpers import sample_period as _period
 
 from .policy import Policy, mlp_forward, pack, packed_length, work_length
 from .reward import shaped_weights
@@ -26,15 +27,6 @@ _P_HEAD = 7
 @register
 class DRLAgent(Block):
     """Policy of a (trained or training) agent, acting at the block's sample period.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | error | in | n | yes | the controlled errors (reference − measurement), in the units the policy was trained on |
-    | extra | in | k | yes | only with ``n_extra`` = k > 0: further measurements appended to the observation |
-    | hold | in | 1 | yes | only with ``hold: level``: while > 0.5 the integrals are zero, the actions are zero and nothing is learnt |
-    | reward | in | 1 | no | only with ``record_steps`` > 0: the reward of arriving at this hit's observation |
-    | action | out | m | | the scaled actions |
-    | obs | out | 2n + k | | the observation: the errors, their integrals, the extra inputs |
 
     Equations: at each hit k, with T the sample period, the observation is
     o(k) = [e(k), I(k), x(k)] with I(k+1) = clip(I(k) + T·e(k), −integral_limit, integral_limit),
@@ -64,8 +56,18 @@ class DRLAgent(Block):
         "mode": Param("choice", "policy", choices=AGENT_MODES,
                       doc="'policy', 'explore' (add the trainer's noise table) or 'external' (actions from outside)"),
     }
-    inputs = {"error": In(doc="controlled errors")}
-    outputs = {"action": Out(width=1, doc="actions"), "obs": Out(width=1, doc="observation")}
+    # every port a diagram can give the block (the reference lists them); the instance's ports,
+    # with their widths, are chosen in input_ports/output_ports
+    inputs = {
+        "error": In(doc="the controlled errors (reference − measurement), in the units the policy was trained on"),
+        "extra": In(doc="only with ``n_extra`` = k > 0, width k: further measurements appended to the observation"),
+        "hold": In(width=1, doc="only with ``hold: level``: while > 0.5 the integrals are zero, the actions are zero "
+                                "and nothing is learnt"),
+        "reward": In(width=1, feedthrough=False,
+                     doc="only with ``record_steps`` > 0: the reward of arriving at this hit's observation"),
+    }
+    outputs = {"action": Out(doc="the scaled actions, width m (the policy's output size)"),
+               "obs": Out(doc="the observation: the errors, their integrals, the extra inputs (width 2n + k)")}
     discrete_states = True
     sample_time = INHERITED
 
@@ -95,17 +97,17 @@ class DRLAgent(Block):
         return self.n_obs + self.n_act + 2
 
     def output_ports(self):
-        return {"action": Out(width=self.n_act, doc="actions"),
-                "obs": Out(width=self.n_obs, doc="errors, their integrals and the extra inputs")}
+        return {"action": replace(self.outputs["action"], width=self.n_act),
+                "obs": replace(self.outputs["obs"], width=self.n_obs)}
 
     def input_ports(self):
-        ports = {"error": In(width=self.n_err, doc="controlled errors")}
+        ports = {"error": replace(self.inputs["error"], width=self.n_err)}
         if self.values["n_extra"] > 0:
-            ports["extra"] = In(width=int(self.values["n_extra"]), doc="extra observation inputs")
+            ports["extra"] = replace(self.inputs["extra"], width=int(self.values["n_extra"]))
         if self.values["hold"] == "level":
-            ports["hold"] = In(width=1, doc="hold while > 0.5")
+            ports["hold"] = self.inputs["hold"]
         if self.n_rec > 0:
-            ports["reward"] = In(width=1, feedthrough=False, doc="reward at this hit")
+            ports["reward"] = self.inputs["reward"]
         return ports
 
     def configure(self, in_widths):
@@ -234,12 +236,6 @@ def agent_views(sim, path: str) -> dict[str, np.ndarray]:
 class Reward(Block):
     """The DRL reward: shaped (the study's equations (4) and (5)) or unified (fixed weights).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | e_udc | in | 1 | yes | DC-link voltage error U_dc* − u_dc, V |
-    | e_i | in | q | yes | current errors (the q-axis currents' i* − i), A |
-    | r | out | 1 | | the reward |
-
     Equations: with ê = clip(e_udc/udc_scale_v) and ê_j = clip(e_i[j]/i_scale_a), each clipped
     to ±error_clip (so that a lost link costs a bounded amount per step),
     r = −(Q1·ê² + Σ_j Q_j·ê_j²). Unified (``shaped: false``): Q1 = q_udc, Q_j = q_i. Shaped:
@@ -257,8 +253,11 @@ class Reward(Block):
         "q_udc": Param("float", 8.0, min=0.0, doc="unified weight of the voltage error"),
         "q_i": Param("float", 2.0, min=0.0, doc="unified weight of each current error"),
     }
-    inputs = {"e_udc": In(width=1, doc="DC-link voltage error, V"), "e_i": In(doc="current errors, A")}
-    outputs = {"r": Out(width=1, doc="reward")}
+    inputs = {
+        "e_udc": In(width=1, doc="DC-link voltage error U_dc* − u_dc, V"),
+        "e_i": In(doc="current errors (the q-axis currents' i* − i), A"),
+    }
+    outputs = {"r": Out(width=1, doc="the reward")}
     sample_time = INHERITED
 
     def pack(self):

@@ -25,7 +25,7 @@ DT = 1.0e-5
 K = math.sqrt(2.0)
 W0 = 100.0 * math.pi
 V_GRID = 2503.0            # peak secondary voltage of the CRH5 model (√2 · 1770 V)
-KP, KI = 92.0, 4232.0      # ζ = 0.707, ω_n = 65 rad/s (crh5-model.md §5.1)
+KP, KI = 92.0, 4232.0      # ζ = 0.707, ω_n = 65 rad/s (docs/crh5.md, section 'PLL')
 
 
 def run_yaml(tmp_path, text: str, stop: float, name: str = "d.yaml"):

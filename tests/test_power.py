@@ -3,15 +3,18 @@ power.SPWM, power.DCLink with supply.Catenary) against independent references.
 
 Every expected number comes from a reference computed here, never from the code's own output:
 
-- scipy ``solve_ivp`` (DOP853, rtol 1e-10) of the switched equations of crh5-model.md §4, with
+- scipy ``solve_ivp`` (DOP853, rtol 1e-10) of the switched equations (docs/crh5.md, sections
+  'Transformer', 'Rectifiers and SPWM', 'DC link and filter'), with
   the gate pattern computed independently from the carrier formula at t = k·dt (the engine
   samples the PWM at the base step, so the gates are constant on each [k dt, (k+1) dt));
-- the phasor solution of §3, I = (E − M·Udc∠−δ)/(R + jωL), and the §3 table;
+- the phasor solution I = (E − M·Udc∠−δ)/(R + jωL) and the table of operating points per
+  catenary voltage (docs/crh5.md, section 'Rectifiers and SPWM');
 - an event-driven ``solve_ivp`` of an ideal diode bridge (current flows only while |e| > u_dc,
   stops at zero) for the precharge with the pulses blocked;
 - the exact periodic steady state of the averaged model (monodromy matrix of the linear
   time-periodic system) and the first-order ripple formula ΔU = I_dc/(2ωC_d cos φ);
-- the carrier-interleaving theory of §6 (two unipolar bridges at 90° cancel the 2 f_c group).
+- the carrier-interleaving theory (two unipolar bridges at 90° cancel the 2 f_c group; docs/crh5.md,
+  section 'Rectifiers and SPWM').
 
 Note on the API: ``blocksim.load(path, overrides)`` only validates the overrides; the values
 that a run uses are those given to ``compile(overrides)`` or ``set_params``. Sample times that
@@ -34,7 +37,8 @@ import blocksim
 HERE = os.path.dirname(os.path.abspath(__file__))
 DIAGRAMS = os.path.join(HERE, "diagrams")
 
-# plant constants of crh5-model.md §2 (the blocks' defaults; checked against the compiled diagrams)
+# plant constants of docs/crh5.md, sections 'Transformer', 'Rectifiers and SPWM', 'DC link and filter'
+# (the blocks' defaults; checked against the compiled diagrams)
 F1 = 50.0
 W = 2.0 * math.pi * F1
 RATIO = 25000.0 / 1770.0
@@ -112,7 +116,7 @@ def harmonic(x: np.ndarray, t: np.ndarray, h: float) -> complex:
 
 
 def test_diagrams_use_the_crh5_parameters():
-    """The references below use the §2 values; the diagrams must run with the same."""
+    """The references below use the CRH5 defaults (docs/crh5.md); the diagrams must run with the same."""
     for key in ("one", "two", "avg"):
         sim = _sim(key)
         sim.set_params(DEFAULTS[key])
@@ -197,7 +201,7 @@ def gate_pattern(res, m_amp: float, delta: float, names_shifts, n: int | None = 
 # 1. open-loop switching model against solve_ivp
 # ----------------------------------------------------------------------------------------------
 def test_switching_one_bridge_matches_solve_ivp():
-    """The shipped diagram (600 kW at the §3 operating point, 21.6 Ω, from i = 0, u_dc = 3600 V):
+    """The shipped diagram (600 kW at the 25 kV operating point of docs/crh5.md, 21.6 Ω, from i = 0, u_dc = 3600 V):
     the engine integrates the same piecewise-smooth ODE as the reference, so the only error is
     ode4's at 10 µs (measured ~1.5e-10 of the peak current, 5e-11 of u_dc). The bound 1e-6 is far
     inside the 1 % / 0.5 % asked for and still catches a gate pattern that is one step late
@@ -292,7 +296,7 @@ def test_interpolated_edges_converge_where_sampled_edges_need_a_finer_step():
 
 
 # ----------------------------------------------------------------------------------------------
-# 2. averaged model against the phasor solution of §3
+# 2. averaged model against the phasor solution (docs/crh5.md, section 'Rectifiers and SPWM')
 # ----------------------------------------------------------------------------------------------
 def steady_current_phasor(res, t0: float = 0.4, t1: float = 0.5) -> complex:
     k = window(res, t0, t1)
@@ -314,7 +318,7 @@ def test_averaged_steady_state_matches_phasor(m_amp, delta):
                                rtol=0, atol=1e-9 * UDC)
 
 
-# §3 table: catenary kV, I rms per 4QC, m traction, m regeneration
+# docs/crh5.md, section 'Rectifiers and SPWM': catenary kV, I rms per 4QC, m traction, m regeneration
 TABLE_3 = [(19.0, 377.0, 0.57, 0.61), (22.5, 377.0, 0.65, 0.70), (25.0, 339.0, 0.71, 0.75),
            (27.5, 308.0, 0.77, 0.81), (29.0, 292.0, 0.81, 0.85)]
 
@@ -340,7 +344,8 @@ def test_averaged_operating_points_of_the_table(kv, i_rms, m_trac, m_regen):
 
 
 def test_averaged_25kv_600kw_gives_m_071():
-    """The §3 operating point: 25 kV, 600 kW per bridge, unity PF: I = 2P/E_pk = 479.4 A,
+    """The 25 kV operating point (docs/crh5.md, section 'Rectifiers and SPWM'): 25 kV, 600 kW per
+    bridge, unity PF: I = 2P/E_pk = 479.4 A,
     M = 0.7121, δ = 0.3228 rad; the simulated current has that amplitude and phase."""
     p = 600e3
     i_pk = 2.0 * p / E_PK
@@ -526,7 +531,8 @@ def unity_pf_operating_point(p_dc: float, c_d: float):
 def test_dc_ripple_without_filter(p_dc, c_d):
     """The 100 Hz ripple amplitude against the first-order formula. The 100 Hz part of m·i has the
     amplitude |U_ab|·I/(2 U_dc) = I_dc/cos φ (φ the angle between u_ab and i, = δ at unity PF), so
-    ΔU = I_dc/(2ωC_d cos φ) (crh5-model.md §3, Deng/Meng/Qiu). Open loop, the DC level is set by a
+    ΔU = I_dc/(2ωC_d cos φ) (docs/crh5.md, section 'DC link and filter', after Deng, Meng and
+    Qiu). Open loop, the DC level is set by a
     slow (τ ≈ 0.5 s) mode and the ripple itself shifts it (M, δ of the phasors give a 3839 V mean),
     so M, δ and the initial state come from the exact periodic orbit of the reference; the
     simulation must then stay on it. (600 kW, 3 mF) is one bridge's share of 1.2 MW on 6 mF.
@@ -570,7 +576,8 @@ def steady_two_bridge(shift_b: float):
 def test_interleaving_cancels_the_500hz_group():
     """Carriers at 0° and 90°: the 2 f_c group (harmonics 9, 11) is ~22 % of the fundamental in
     each winding and ~0.1 % in the primary current (measured reduction ≈ 200×); u_dc's
-    peak-to-peak falls from 85 V to 48 V (§6 quotes 86 and 46 V closed loop)."""
+    peak-to-peak falls from 85 V to 48 V (docs/crh5.md, section 'Rectifiers and SPWM', quotes 86
+    and 46 V closed loop)."""
     t, i, ip, udc = steady_two_bridge(90.0)
     per_winding = [group_500(i[:, 0], t), group_500(i[:, 1], t)]
     summed = group_500(ip, t)
@@ -627,7 +634,7 @@ def test_bipolar_pwm_puts_its_first_group_at_the_carrier_frequency():
     """Bipolar SPWM switches both legs together (S_b = 1 − S_a, u_ab = ±u_dc, never 0), so its
     first carrier group sits at f_c = 250 Hz (harmonic 5 of 50 Hz and its sideband 3; sideband 7
     is shared with unipolar's 2 f_c − 3 f_1); unipolar moves it to 2 f_c (harmonics 9 and 11) and
-    leaves harmonics 3 and 5 nearly empty (§6)."""
+    leaves harmonics 3 and 5 nearly empty (docs/crh5.md, section 'Rectifiers and SPWM')."""
     spectra = {}
     for mode in ("unipolar", "bipolar"):
         sim = blocksim.load(ONE_BRIDGE, overrides={"pwm.mode": mode}).compile()

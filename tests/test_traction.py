@@ -4,7 +4,8 @@
   ODE written out again below, independently of the block's kernels: an acceleration from
   standstill to 200 km/h, and a cruise over an uphill/downhill profile with a neutral section
   (power_scale ramped to 0 and back) and a catenary-voltage dip;
-- the steady-state table of shared/crh5-model.md §8, worked out by hand from the formulas, and
+- the steady-state table of docs/crh5.md, section 'Train and load', worked out by hand from the
+  formulas, and
   the table's rounded values as a sanity check;
 - the three DC-side loads against their closed forms.
 """
@@ -21,7 +22,7 @@ from blocksim.block import ParamError
 from blocksim.testing import BlockHarness
 
 # ----------------------------------------------------------------------------------------------
-# Independent reference of the longitudinal model (crh5-model.md §2 defaults, §8 equations)
+# Independent reference of the longitudinal model (docs/crh5.md, section 'Train and load')
 # ----------------------------------------------------------------------------------------------
 G = 9.81
 DEFAULTS = dict(M=500e3, gamma=0.08, a_kn=4.4, b_kn=0.040, c_kn=0.00069, p_max=5.5e6, p_bmax=5.5e6,
@@ -244,7 +245,7 @@ def test_standstill_is_sane(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------
-# (b) the steady-state table of crh5-model.md §8
+# (b) the steady-state table of docs/crh5.md, section 'Train and load'
 # ----------------------------------------------------------------------------------------------
 
 def _hand(v_kmh, grade):

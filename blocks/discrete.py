@@ -178,7 +178,7 @@ class Integrator(Block):
     def input_ports(self):
         ports = {"u": In(feedthrough=self.values["method"] != "forward", doc="integrand")}
         if self.values["reset"] != "none":
-            ports["reset"] = In(feedthrough=True, doc="resets the state to ``initial``")
+            ports["reset"] = In(feedthrough=True, doc="width 1 or n: resets the state to ``initial``")
         return ports
 
     def configure(self, in_widths):

@@ -28,7 +28,8 @@ class Switch(Block):
               "threshold": Param("float", 0.0, doc="threshold of the criterion")}
     inputs = {
         "u1": In(doc="passed when the criterion holds"),
-        "control": In(doc="the control signal, \"u2\" in the criterion (scalar: one decision for every element)"),
+        "control": In(doc="width 1 or n: the control signal, 'u2' in the criterion (scalar: one decision for "
+                           "every element)"),
         "u3": In(width="u1", doc="passed when the criterion fails"),
     }
     outputs = {"y": Out(width="u1", doc="the selected input")}
@@ -76,7 +77,7 @@ class Relational(Block):
 
     type_name = "logic.Relational"
     params = {"operator": Param("choice", "==", choices=RELATIONAL_OPERATORS, structural=True, doc="the relation")}
-    inputs = {"u1": In(doc="left operand"), "u2": In(doc="right operand (a scalar is compared with every element)")}
+    inputs = {"u1": In(doc="left operand"), "u2": In(doc="width 1 or n: right operand (a scalar is compared with every element)")}
     outputs = {"y": Out(width="u1", doc="1.0 or 0.0 per element")}
 
     def configure(self, in_widths):

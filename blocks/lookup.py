@@ -67,9 +67,6 @@ class Lookup1D(Block):
             raise ParamError(f"parameter 'extrapolation': 'linear' needs method 'linear', got {v['method']!r}")
         return bp, tab
 
-    def configure(self, in_widths):
-        return {"y": in_widths.get("u")}
-
     def pack(self):
         bp, tab = self._check()
         head = [float(_METHODS.index(self.values["method"])), float(_EXTRAP.index(self.values["extrapolation"])),

@@ -17,7 +17,7 @@ class Inport(Block):
     type_name = "ports.Inport"
     params = {"width": Param("int", 1, min=1, structural=True, doc="signal width"),
               "value": Param("vector", 0.0, doc="value after reset (scalar or one per element)")}
-    outputs = {"y": Out(width=1, doc="the value last written (``value`` after reset)")}
+    outputs = {"y": Out(width=1, doc="``width`` elements: the value last written (``value`` after reset)")}
     sample_time = CONSTANT
     external = True
 

@@ -18,7 +18,7 @@ class Mux(Block):
 
     type_name = "routing.Mux"
     params = {"n_inputs": Param("int", 2, min=1, structural=True, doc="number of input ports")}
-    outputs = {"y": Out(width=1, doc="[u1, u2, …, uN]")}
+    outputs = {"y": Out(width=1, doc="[u1, u2, …, uN], width Σ n_j")}
 
     def input_ports(self):
         return {f"u{j + 1}": In(doc=f"piece {j + 1} of y (``n_inputs`` ports)") for j in range(self.values["n_inputs"])}
@@ -44,7 +44,7 @@ class Demux(Block):
     params = {"widths": Param("vector", [], structural=True, doc="width of each output (empty: equal split)"),
               "n_outputs": Param("int", 0, min=0, structural=True,
                                  doc="number of equal-width outputs (0: len(widths), or 2 without widths)")}
-    inputs = {"u": In(doc="the vector to split")}
+    inputs = {"u": In(doc="the vector to split, width Σ w_k")}
 
     def __init__(self, name, values):
         super().__init__(name, values)
@@ -96,7 +96,7 @@ class Selector(Block):
     type_name = "routing.Selector"
     params = {"indices": Param("vector", [1.0], structural=True, doc="1-based indices of the selected elements")}
     inputs = {"u": In(doc="input vector")}
-    outputs = {"y": Out(width=1, doc="the selected elements")}
+    outputs = {"y": Out(width=1, doc="the selected elements, len(indices) of them")}
 
     def __init__(self, name, values):
         super().__init__(name, values)

@@ -21,7 +21,7 @@ class Constant(Block):
 
     type_name = "sources.Constant"
     params = {"value": Param("vector", 1.0, doc="the output value, scalar or vector")}
-    outputs = {"y": Out(width=1, doc="the constant")}
+    outputs = {"y": Out(width=1, doc="the constant, len(value) elements")}
     sample_time = CONSTANT
 
     def configure(self, in_widths):
@@ -217,7 +217,7 @@ class Random(Block):
               "std": Param("float", 1.0, min=0.0, doc="gaussian: standard deviation"),
               "width": Param("int", 1, min=1, structural=True, doc="signal width"),
               "seed": Param("int", 0, doc="block seed, mixed with the run seed")}
-    outputs = {"y": Out(width=1, doc="one independent sample per element at each hit")}
+    outputs = {"y": Out(width=1, doc="``width`` elements: one independent sample per element at each hit")}
     sample_time = INHERITED
     discrete_states = True
 

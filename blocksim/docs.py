@@ -61,8 +61,8 @@ def _variants(cls: type[Block]) -> list[tuple[str | None, Block]]:
     return out
 
 
-def _width(w) -> str:
-    if w is None:
+def _width(w, port: str) -> str:
+    if w is None or w == port:        # a port whose width refers to itself (the first of a Sum's)
         return "any"
     if isinstance(w, str):
         return f"as `{w}`"
@@ -79,7 +79,7 @@ def _out_widths(block: Block) -> dict[str, int | None]:
         return {}
 
 
-def _port_rows(cls: type[Block]) -> list[str]:
+def port_rows(cls: type[Block]) -> list[str]:
     """The port table of ``cls`` from its declarations (see :func:`_variants`). A width decided
     in ``configure`` (a Mux's sum, a Constant's length) shows as "—" unless fixed by the
     parameters' defaults; the description then says what it is."""
@@ -118,7 +118,7 @@ def _port_rows(cls: type[Block]) -> list[str]:
                 other = [lab for lab, p, _ in found[1:] if p.feedthrough != port.feedthrough]
                 if other:
                     ft += f"; {'no' if port.feedthrough else 'yes'} with " + ", ".join(f"`{lab}`" for lab in other)
-            width_text = width if width == "—" else _width(width)
+            width_text = width if width == "—" else _width(width, name)
             rows.append(f"| `{name}` | {direction} | {width_text} | {ft} | {unit} | {doc} |")
     return rows
 
@@ -162,7 +162,7 @@ def block_reference_markdown() -> str:
         out.append(f"Default sample time: {_sample_time(cls)}."
                    + (" Has discrete states." if cls.discrete_states else ""))
         out.append("")
-        ports = _port_rows(cls)
+        ports = port_rows(cls)
         if ports:
             out.append("| port | direction | width | feedthrough | unit | description |")
             out.append("|---|---|---|---|---|---|")

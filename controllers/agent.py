@@ -20,8 +20,9 @@ from .reward import shaped_weights
 #: Values of the agent's ``mode`` parameter (packed as their index).
 AGENT_MODES = ("policy", "explore", "external")
 
-#: Fixed part of the agent's parameter vector, before the layer sizes.
+#: Fixed part of the agent's parameter vector, before the layer sizes (sizes[0] is at _P_HEAD).
 _P_HEAD = 7
+_P_PERIOD, _P_LIMIT, _P_MODE, _P_ROWS, _P_N_EXTRA, _P_HAS_HOLD, _P_N_SIZES = range(_P_HEAD)
 
 
 @register
@@ -125,7 +126,7 @@ class DRLAgent(Block):
         noise0 = ext0 + self.n_act
         pol0 = noise0 + self.n_rec * self.n_act
         n, rows = self.n_err, self.n_rec * self.row_length
-        return {"mode": slice(2, 3), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
+        return {"mode": slice(_P_MODE, _P_MODE + 1), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
                 "policy": slice(pol0, pol0 + packed_length(self.policy.layer_sizes)),
                 "count": slice(n, n + 1), "record": slice(n + 1, n + 1 + rows)}
 
@@ -142,12 +143,12 @@ class DRLAgent(Block):
     # y = [action[m], obs[2n+k]]
     @staticmethod
     def output(t, x, z, u, p, y):
-        k = int(p[4])
-        ns = int(p[6])
-        d = int(p[7])                       # sizes[0]: the observation's length
+        k = int(p[_P_N_EXTRA])
+        ns = int(p[_P_N_SIZES])
+        d = int(p[_P_HEAD])                 # sizes[0]: the observation's length
         m = y.size - d
         n = (d - k) // 2
-        held = p[5] != 0.0 and u[n + k] > 0.5
+        held = p[_P_HAS_HOLD] != 0.0 and u[n + k] > 0.5
         for j in range(n):
             y[m + j] = u[j]
             y[m + n + j] = 0.0 if held else z[j]
@@ -157,13 +158,13 @@ class DRLAgent(Block):
             for j in range(m):
                 y[j] = 0.0
             return
-        c = int(p[3])
-        ext0 = 7 + ns
+        c = int(p[_P_ROWS])
+        ext0 = _P_HEAD + ns
         noise0 = ext0 + m
         pol0 = noise0 + c * m
         scale0 = pol0 + 1 + 2 * d
         offset0 = scale0 + m
-        mode = p[2]
+        mode = p[_P_MODE]
         if mode == 2.0:
             for j in range(m):
                 a = p[ext0 + j]
@@ -173,7 +174,7 @@ class DRLAgent(Block):
                     a = -1.0
                 y[j] = p[offset0 + j] + p[scale0 + j] * a
             return
-        mlp_forward(p[pol0:], p[7:7 + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
+        mlp_forward(p[pol0:], p[_P_HEAD:_P_HEAD + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
         row = int(z[n])
         if mode == 1.0 and row < c:
             for j in range(m):
@@ -186,17 +187,17 @@ class DRLAgent(Block):
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        k = int(p[4])
-        ns = int(p[6])
-        d = int(p[7])
+        k = int(p[_P_N_EXTRA])
+        ns = int(p[_P_N_SIZES])
+        d = int(p[_P_HEAD])
         m = y.size - d
         n = (d - k) // 2
-        has_hold = p[5] != 0.0
+        has_hold = p[_P_HAS_HOLD] != 0.0
         held = has_hold and u[n + k] > 0.5
-        c = int(p[3])
+        c = int(p[_P_ROWS])
         row = int(z[n])
         if row < c:
-            pol0 = 7 + ns + m + c * m
+            pol0 = _P_HEAD + ns + m + c * m
             scale0 = pol0 + 1 + 2 * d
             offset0 = scale0 + m
             r0 = n + 1 + row * (d + m + 2)
@@ -207,9 +208,9 @@ class DRLAgent(Block):
             z[r0 + d + m] = u[n + k + (1 if has_hold else 0)]
             z[r0 + d + m + 1] = 0.0 if held else 1.0
             z[n] = row + 1
-        lim = p[1]
+        lim = p[_P_LIMIT]
         for j in range(n):
-            v = 0.0 if held else z[j] + p[0] * u[j]
+            v = 0.0 if held else z[j] + p[_P_PERIOD] * u[j]
             if v > lim:
                 v = lim
             elif v < -lim:

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from blocksim.block import CONSTANT, CONTINUOUS, INHERITED, ParamError, WidthError
+from blocksim.docs import port_rows
 from blocksim.registry import lookup
 from blocksim.testing import BlockHarness
 
@@ -521,9 +522,12 @@ MINE = ["sources.Constant", "sources.Step", "sources.Ramp", "sources.Sine", "sou
 
 
 @pytest.mark.parametrize("name", MINE)
-def test_docstring_has_ports_table_and_equations(name):
+def test_docstring_has_equations_and_ports_are_described(name):
+    """The equations live in the docstring; the reference's port table comes from the
+    declarations, so every port must say what it carries."""
     cls = lookup(name)
     doc = cls.__doc__
     assert cls.summary()
-    assert "| port | direction | width | feedthrough | description |" in doc
     assert "Equations:" in doc
+    for row in port_rows(cls):
+        assert row.split("|")[-2].strip(), row

@@ -5,13 +5,14 @@ with the training hook's half that lives in the loop (exploration noise, transit
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
-from blocks.discrete import _period
+from blocks.helpers import sample_period as _period
 
 from .policy import Policy, mlp_forward, pack, packed_length, work_length
 from .reward import shaped_weights
@@ -19,22 +20,14 @@ from .reward import shaped_weights
 #: Values of the agent's ``mode`` parameter (packed as their index).
 AGENT_MODES = ("policy", "explore", "external")
 
-#: Fixed part of the agent's parameter vector, before the layer sizes.
+#: Fixed part of the agent's parameter vector, before the layer sizes (sizes[0] is at _P_HEAD).
 _P_HEAD = 7
+_P_PERIOD, _P_LIMIT, _P_MODE, _P_ROWS, _P_N_EXTRA, _P_HAS_HOLD, _P_N_SIZES = range(_P_HEAD)
 
 
 @register
 class DRLAgent(Block):
     """Policy of a (trained or training) agent, acting at the block's sample period.
-
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | error | in | n | yes | the controlled errors (reference − measurement), in the units the policy was trained on |
-    | extra | in | k | yes | only with ``n_extra`` = k > 0: further measurements appended to the observation |
-    | hold | in | 1 | yes | only with ``hold: level``: while > 0.5 the integrals are zero, the actions are zero and nothing is learnt |
-    | reward | in | 1 | no | only with ``record_steps`` > 0: the reward of arriving at this hit's observation |
-    | action | out | m | | the scaled actions |
-    | obs | out | 2n + k | | the observation: the errors, their integrals, the extra inputs |
 
     Equations: at each hit k, with T the sample period, the observation is
     o(k) = [e(k), I(k), x(k)] with I(k+1) = clip(I(k) + T·e(k), −integral_limit, integral_limit),
@@ -64,8 +57,18 @@ class DRLAgent(Block):
         "mode": Param("choice", "policy", choices=AGENT_MODES,
                       doc="'policy', 'explore' (add the trainer's noise table) or 'external' (actions from outside)"),
     }
-    inputs = {"error": In(doc="controlled errors")}
-    outputs = {"action": Out(width=1, doc="actions"), "obs": Out(width=1, doc="observation")}
+    # every port a diagram can give the block (the reference lists them); the instance's ports,
+    # with their widths, are chosen in input_ports/output_ports
+    inputs = {
+        "error": In(doc="the controlled errors (reference − measurement), in the units the policy was trained on"),
+        "extra": In(doc="only with ``n_extra`` = k > 0, width k: further measurements appended to the observation"),
+        "hold": In(width=1, doc="only with ``hold: level``: while > 0.5 the integrals are zero, the actions are zero "
+                                "and nothing is learnt"),
+        "reward": In(width=1, feedthrough=False,
+                     doc="only with ``record_steps`` > 0: the reward of arriving at this hit's observation"),
+    }
+    outputs = {"action": Out(doc="the scaled actions, width m (the policy's output size)"),
+               "obs": Out(doc="the observation: the errors, their integrals, the extra inputs (width 2n + k)")}
     discrete_states = True
     sample_time = INHERITED
 
@@ -95,17 +98,17 @@ class DRLAgent(Block):
         return self.n_obs + self.n_act + 2
 
     def output_ports(self):
-        return {"action": Out(width=self.n_act, doc="actions"),
-                "obs": Out(width=self.n_obs, doc="errors, their integrals and the extra inputs")}
+        return {"action": replace(self.outputs["action"], width=self.n_act),
+                "obs": replace(self.outputs["obs"], width=self.n_obs)}
 
     def input_ports(self):
-        ports = {"error": In(width=self.n_err, doc="controlled errors")}
+        ports = {"error": replace(self.inputs["error"], width=self.n_err)}
         if self.values["n_extra"] > 0:
-            ports["extra"] = In(width=int(self.values["n_extra"]), doc="extra observation inputs")
+            ports["extra"] = replace(self.inputs["extra"], width=int(self.values["n_extra"]))
         if self.values["hold"] == "level":
-            ports["hold"] = In(width=1, doc="hold while > 0.5")
+            ports["hold"] = self.inputs["hold"]
         if self.n_rec > 0:
-            ports["reward"] = In(width=1, feedthrough=False, doc="reward at this hit")
+            ports["reward"] = self.inputs["reward"]
         return ports
 
     def configure(self, in_widths):
@@ -123,7 +126,7 @@ class DRLAgent(Block):
         noise0 = ext0 + self.n_act
         pol0 = noise0 + self.n_rec * self.n_act
         n, rows = self.n_err, self.n_rec * self.row_length
-        return {"mode": slice(2, 3), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
+        return {"mode": slice(_P_MODE, _P_MODE + 1), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
                 "policy": slice(pol0, pol0 + packed_length(self.policy.layer_sizes)),
                 "count": slice(n, n + 1), "record": slice(n + 1, n + 1 + rows)}
 
@@ -140,12 +143,12 @@ class DRLAgent(Block):
     # y = [action[m], obs[2n+k]]
     @staticmethod
     def output(t, x, z, u, p, y):
-        k = int(p[4])
-        ns = int(p[6])
-        d = int(p[7])                       # sizes[0]: the observation's length
+        k = int(p[_P_N_EXTRA])
+        ns = int(p[_P_N_SIZES])
+        d = int(p[_P_HEAD])                 # sizes[0]: the observation's length
         m = y.size - d
         n = (d - k) // 2
-        held = p[5] != 0.0 and u[n + k] > 0.5
+        held = p[_P_HAS_HOLD] != 0.0 and u[n + k] > 0.5
         for j in range(n):
             y[m + j] = u[j]
             y[m + n + j] = 0.0 if held else z[j]
@@ -155,13 +158,13 @@ class DRLAgent(Block):
             for j in range(m):
                 y[j] = 0.0
             return
-        c = int(p[3])
-        ext0 = 7 + ns
+        c = int(p[_P_ROWS])
+        ext0 = _P_HEAD + ns
         noise0 = ext0 + m
         pol0 = noise0 + c * m
         scale0 = pol0 + 1 + 2 * d
         offset0 = scale0 + m
-        mode = p[2]
+        mode = p[_P_MODE]
         if mode == 2.0:
             for j in range(m):
                 a = p[ext0 + j]
@@ -171,7 +174,7 @@ class DRLAgent(Block):
                     a = -1.0
                 y[j] = p[offset0 + j] + p[scale0 + j] * a
             return
-        mlp_forward(p[pol0:], p[7:7 + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
+        mlp_forward(p[pol0:], p[_P_HEAD:_P_HEAD + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
         row = int(z[n])
         if mode == 1.0 and row < c:
             for j in range(m):
@@ -184,17 +187,17 @@ class DRLAgent(Block):
 
     @staticmethod
     def update(t, x, z, u, p, y):
-        k = int(p[4])
-        ns = int(p[6])
-        d = int(p[7])
+        k = int(p[_P_N_EXTRA])
+        ns = int(p[_P_N_SIZES])
+        d = int(p[_P_HEAD])
         m = y.size - d
         n = (d - k) // 2
-        has_hold = p[5] != 0.0
+        has_hold = p[_P_HAS_HOLD] != 0.0
         held = has_hold and u[n + k] > 0.5
-        c = int(p[3])
+        c = int(p[_P_ROWS])
         row = int(z[n])
         if row < c:
-            pol0 = 7 + ns + m + c * m
+            pol0 = _P_HEAD + ns + m + c * m
             scale0 = pol0 + 1 + 2 * d
             offset0 = scale0 + m
             r0 = n + 1 + row * (d + m + 2)
@@ -205,9 +208,9 @@ class DRLAgent(Block):
             z[r0 + d + m] = u[n + k + (1 if has_hold else 0)]
             z[r0 + d + m + 1] = 0.0 if held else 1.0
             z[n] = row + 1
-        lim = p[1]
+        lim = p[_P_LIMIT]
         for j in range(n):
-            v = 0.0 if held else z[j] + p[0] * u[j]
+            v = 0.0 if held else z[j] + p[_P_PERIOD] * u[j]
             if v > lim:
                 v = lim
             elif v < -lim:
@@ -234,12 +237,6 @@ def agent_views(sim, path: str) -> dict[str, np.ndarray]:
 class Reward(Block):
     """The DRL reward: shaped (the study's equations (4) and (5)) or unified (fixed weights).
 
-    | port | direction | width | feedthrough | description |
-    |---|---|---|---|---|
-    | e_udc | in | 1 | yes | DC-link voltage error U_dc* − u_dc, V |
-    | e_i | in | q | yes | current errors (the q-axis currents' i* − i), A |
-    | r | out | 1 | | the reward |
-
     Equations: with ê = clip(e_udc/udc_scale_v) and ê_j = clip(e_i[j]/i_scale_a), each clipped
     to ±error_clip (so that a lost link costs a bounded amount per step),
     r = −(Q1·ê² + Σ_j Q_j·ê_j²). Unified (``shaped: false``): Q1 = q_udc, Q_j = q_i. Shaped:
@@ -257,8 +254,11 @@ class Reward(Block):
         "q_udc": Param("float", 8.0, min=0.0, doc="unified weight of the voltage error"),
         "q_i": Param("float", 2.0, min=0.0, doc="unified weight of each current error"),
     }
-    inputs = {"e_udc": In(width=1, doc="DC-link voltage error, V"), "e_i": In(doc="current errors, A")}
-    outputs = {"r": Out(width=1, doc="reward")}
+    inputs = {
+        "e_udc": In(width=1, doc="DC-link voltage error U_dc* − u_dc, V"),
+        "e_i": In(doc="current errors (the q-axis currents' i* − i), A"),
+    }
+    outputs = {"r": Out(width=1, doc="the reward")}
     sample_time = INHERITED
 
     def pack(self):

@@ -5,7 +5,7 @@ Each scenario is one ``blocksim run`` of the diagram (the command is printed nex
 table), followed by ``blocksim metrics --segments`` and the ``grid`` and ``iq`` plot presets.
 The page's text before the per-scenario sections is ``docs/results-pi.intro.md``; the summary
 table and the sections are generated.
-Run: ``.venv/bin/python scripts/results_pi.py [--diagram diagrams/dual_rectifier_pi.yaml]
+Run: ``.venv/bin/python -m scripts.results_pi [--diagram diagrams/dual_rectifier_pi.yaml]
 [--scenarios NAME ...]`` (about 3 minutes on 2 cores, most of it compiling).
 """
 from __future__ import annotations
@@ -16,7 +16,10 @@ import subprocess
 import sys
 import time
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from blocksim import metrics
+
+from . import REPO
+
 SCENARIOS = ["stable_flat", "grade_change", "ns_flat", "ns_uphill", "ns_downhill", "ns_uphill_step", "all_situation",
              "grid_voltage", "extreme_load", "power_table", "power_table_half", "mismatch_plus", "mismatch_minus"]
 
@@ -67,8 +70,6 @@ def main() -> int:
 def summary(name: str, scenarios: list[str]) -> str:
     """One line per scenario: the worst segment after start-up for each DC-voltage metric, and
     the steady-state THD and power factor of the last segment."""
-    sys.path.insert(0, REPO)
-    from blocksim import metrics
     head = ("| scenario | worst dU_max after start-up (V, %) | overshoot sigma max (%) | longest settling (s) | "
             "largest dU_pp (V) | THD primary, last segment (%) | THD winding 1 (%) | PF |\n"
             "|---|---|---|---|---|---|---|---|")

@@ -10,7 +10,7 @@ The policy with the smallest IAE (among those that never left ±500 V) is copied
 The table is also written to ``RUN_DIR/validation-SCENARIO-seedSEED.csv``
 (``scripts/results_drl.py`` reads the all_situation, seed 0 one).
 
-Run: ``.venv/bin/python scripts/select_policy.py DIAGRAM RUN_DIR --to diagrams/policies/NAME.npz
+Run: ``.venv/bin/python -m scripts.select_policy DIAGRAM RUN_DIR --to diagrams/policies/NAME.npz
 [--scenario all_situation] [--seed 0] [--every 1] [--upto N] [--set NAME=VALUE]``.
 """
 from __future__ import annotations
@@ -22,9 +22,10 @@ import os
 import shutil
 import sys
 
-
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+import blocksim
+from cli import run_guarded, set_overrides
+from controllers.agent import agent_views
+from controllers.policy import Policy, pack
 
 
 def episode_of(path: str) -> int:
@@ -35,11 +36,6 @@ def episode_of(path: str) -> int:
 
 
 def main() -> int:
-    import blocksim
-    from cli import set_overrides
-    from controllers.agent import agent_views
-    from controllers.policy import Policy, pack
-
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("diagram")
     ap.add_argument("run_dir")
@@ -105,5 +101,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

@@ -250,16 +250,16 @@ def test_interrupted_run_keeps_a_readable_log(tmp_path, signum):
     assert time_[-1] <= t_stop
 
 
-@pytest.mark.parametrize("script, args, message", [
-    ("power_split.py", ["--set", "bar"], "--set expects NAME=VALUE, got 'bar'"),
-    ("scan_warm_start.py", ["--kc", "4", "--scenarios", "stable_flat", "--set", "notch_r=abc"],
+@pytest.mark.parametrize("module, args, message", [
+    ("scripts.probes.power_split", ["--set", "bar"], "--set expects NAME=VALUE, got 'bar'"),
+    ("scripts.probes.scan_warm_start", ["--kc", "4", "--scenarios", "stable_flat", "--set", "notch_r=abc"],
      "parameter 'notch_r': unknown name 'abc'"),
 ])
-def test_scripts_report_a_bad_set_without_a_traceback(tmp_path, script, args, message):
+def test_scripts_report_a_bad_set_without_a_traceback(tmp_path, module, args, message):
     """The scripts in scripts/ run their main through cli.run_guarded: a user's mistake is a
     message and exit 2, as in ``blocksim`` itself."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args, "--out", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", module, *args, "--out", str(tmp_path)],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr

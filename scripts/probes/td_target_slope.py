@@ -11,7 +11,7 @@ TD target less the critic's value, y - Q(s, mu(s)); and the critic's own Q(s, a)
 A critic's slope that comes from the bootstrap while the reward's is zero comes from the
 critic's value gradient along the direction the action moves the next state.
 
-Run: ``.venv/bin/python scripts/td_target_slope.py RUN_DIR [--td3 KEY=VALUE]``.
+Run: ``.venv/bin/python -m scripts.probes.td_target_slope RUN_DIR [--td3 KEY=VALUE]``.
 """
 from __future__ import annotations
 
@@ -21,11 +21,13 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from run_dir import add_run_args, load_trainer  # noqa: E402
+from cli import run_guarded
+
+from .run_dir import add_run_args, load_trainer
 
 
 def main() -> int:
+    # torch (the learn extra) is imported when the probe runs, so that --help works without it
     import torch
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -62,5 +64,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

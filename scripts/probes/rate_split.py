@@ -17,7 +17,7 @@ afterwards. One Markdown table, a row per variant: ``blocksim compare``'s column
 amplitudes of the first converter's i_q at 100 and 200 Hz over 1–3 s (where the q loop's rate
 shows).
 
-Run: ``.venv/bin/python scripts/rate_split.py [--scenario stable_flat] [--policy FILE]
+Run: ``.venv/bin/python -m scripts.probes.rate_split [--scenario stable_flat] [--policy FILE]
 [--set NAME=VALUE]``.
 """
 from __future__ import annotations
@@ -26,9 +26,17 @@ import argparse
 import os
 import sys
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import h5py
+import numpy as np
+
+import blocksim
+from blocksim.compare import COLUMNS, run_compare
+from cli import run_guarded, set_overrides
+
+from .. import REPO
+from .run_dir import diagram_variant
+from .scan_warm_start import gains, policy_file
+
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 PI_DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_pi.yaml")
 HOLD = "  hold_1k: {type: discrete.ZeroOrderHold, sample_time: 1.0e-3}\n"
@@ -53,8 +61,6 @@ def iq_amplitudes(h5_path: str, window_s: tuple[float, float] = (1.0, 3.0),
                   freqs_hz: tuple[float, ...] = (100.0, 200.0)) -> list[float]:
     """Amplitudes of ``ca.iq`` at ``freqs_hz`` over ``window_s`` of a compare log (a whole number
     of 100 Hz periods, so each is one DFT bin)."""
-    import h5py
-    import numpy as np
     with h5py.File(h5_path, "r") as f:
         t, iq = f["time"][:], f["signals/ca/iq"][:].ravel()
     keep = (t >= window_s[0] - 1e-9) & (t < window_s[1] - 1e-9)
@@ -63,10 +69,6 @@ def iq_amplitudes(h5_path: str, window_s: tuple[float, float] = (1.0, 3.0),
 
 
 def main() -> int:
-    from blocksim.compare import COLUMNS, run_compare
-    from cli import set_overrides
-    from run_dir import diagram_variant
-    from scan_warm_start import gains, policy_file
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="stable_flat")
     ap.add_argument("--seed", type=int, default=0)
@@ -80,7 +82,6 @@ def main() -> int:
         policy = os.path.join(args.out, "warm_start.npz")
         policy_file(gains(4.0), policy, DIAGRAM)
     sets = {**set_overrides(args.set), "agent.policy": os.path.abspath(policy)}
-    import blocksim
     blocksim.load(DIAGRAM, sets).evaluate()          # a bad --set fails here, before the table starts
     with open(DIAGRAM, encoding="utf-8") as fh:
         text = fh.read()
@@ -108,5 +109,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

@@ -10,7 +10,7 @@ in place of ``lib/bridge_switching.yaml``; a temporary copy of the diagram next 
 100 Hz notch in the agent's voltage observation is the diagram's ``notch_r`` (``--set
 notch_r=1``: none), the q-axis balance its ``iq_balance_a_a``.
 
-Run: ``.venv/bin/python scripts/power_split.py [DIAGRAM] [--scenario stable_flat] [--window 1 3]
+Run: ``.venv/bin/python -m scripts.probes.power_split [DIAGRAM] [--scenario stable_flat] [--window 1 3]
 [--set NAME=VALUE] [--averaged]``.
 """
 from __future__ import annotations
@@ -19,11 +19,15 @@ import argparse
 import os
 import sys
 
+import h5py
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from blocksim.compare import run_compare
+from cli import run_guarded, set_overrides
+
+from .. import REPO
+from .run_dir import diagram_variant
+
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 FREQS_HZ = (100, 200, 500, 1000)
 
@@ -39,11 +43,6 @@ def variant_text(text: str) -> str:
 
 
 def main() -> int:
-    import h5py
-
-    from blocksim.compare import run_compare
-    from cli import set_overrides
-    from run_dir import diagram_variant
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("diagram", nargs="?", default=DIAGRAM)
     ap.add_argument("--scenario", default="stable_flat")
@@ -76,5 +75,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

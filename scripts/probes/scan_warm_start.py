@@ -13,20 +13,25 @@ return (the sum of the reward, what TD3 maximises) per scenario (``--full``: eve
 ``blocksim compare``). ``--kc-q kc`` sets Kc_q equal to Kc (the warm start before 2026-12-14b,
 with ``--ki-q 50``, the PI's, and ``--kp-v 0.54``, the PI's too).
 
-Run: ``.venv/bin/python scripts/scan_warm_start.py [--kc 0.9 1.2 1.8 ...] [--kc-q 2 ...]
+Run: ``.venv/bin/python -m scripts.probes.scan_warm_start [--kc 0.9 1.2 1.8 ...] [--kc-q 2 ...]
 [--ki-q 150 ...] [--kp-v 0.54 ...] [--ki-v 8.5 ...] [--scenarios ...] [--diagram DIAGRAM]
 [--set NAME=VALUE] [--full] [--digits 4] [--out runs/scan]``.
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 
+import h5py
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+from blocksim.compare import COLUMNS, run_compare
+from cli import run_guarded, set_overrides
+
+from .. import REPO
+
 DIAGRAM = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")
 
 KP_V_A_V, KI_V_A_VS = 0.6, 8.5           # the training section's (ki_v the PI's 8.5; its kp_v is 0.54)
@@ -48,6 +53,7 @@ def gains(kc_v_a: float, kp_v_a_v: float = KP_V_A_V, ki_v_a_vs: float = KI_V_A_V
 def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
     """Write the warm-start policy of the physical gain matrix ``k`` as the trainer would (same
     actor, same file)."""
+    # torch (the learn extra) is imported when the probe runs, so that --help works without it
     from controllers.policy import from_torch
     from controllers.td3 import TD3, TD3Config
     from controllers.train import embed_linear, training_spec
@@ -77,16 +83,12 @@ def episode_return(h5_path: str) -> float:
     """The undiscounted sum of the reward block's r over the agent steps with the pulses
     released (what TD3 maximises, up to the discount), from a compare log: r is held for 1 ms,
     so the log's samples are summed and scaled by their step over 1 ms."""
-    import h5py
     with h5py.File(h5_path, "r") as f:
         reward, hold, time = (f[name][:].ravel() for name in ("signals/reward/r", "signals/seq/hold", "time"))
     return float(reward[hold < 0.5].sum() * (time[1] - time[0]) / 1e-3)
 
 
 def main() -> int:
-    import itertools
-
-    from blocksim.compare import COLUMNS, run_compare
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--kc", type=float, nargs="+", default=[0.9, 1.2, 1.8, 2.4, 3.0, 4.0, 5.0, 6.0])
     ap.add_argument("--scenarios", nargs="+", default=["stable_flat", "all_situation", "grid_voltage", "extreme_load"])
@@ -104,7 +106,6 @@ def main() -> int:
     ap.add_argument("--out", default=os.path.join(REPO, "runs", "scan"))
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    from cli import set_overrides
     sets = set_overrides(args.set)
     cols = [(k, h) for k, h, _u in COLUMNS[1:]] if args.full else [("peak_dev_v", "peak"), ("iae_vs", "IAE")]
     cols.append(("return", "return"))
@@ -128,5 +129,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

@@ -14,7 +14,7 @@ states (mean, correlation, rms error: a critic whose values are off has no reaso
 right slope), then, per action, the fraction of states where the finite difference is exactly
 zero, the fraction of the others where the signs agree, and the correlation of the two gradients.
 
-Run: ``.venv/bin/python scripts/critic_gradient_check.py RUN_DIR [--diagram
+Run: ``.venv/bin/python -m scripts.probes.critic_gradient_check RUN_DIR [--diagram
 diagrams/dual_rectifier_drl.yaml] [--scenario all_situation] [--states 40] [--delta 0.02]``.
 """
 from __future__ import annotations
@@ -25,12 +25,15 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from run_dir import add_run_args, load_trainer, simulator_overrides  # noqa: E402
+from cli import run_guarded
+
+from .run_dir import add_run_args, load_trainer, simulator_overrides
 
 
 def main() -> int:
+    # torch (the learn extra) is imported when the probe runs, so that --help works without it
     import torch
+
     from controllers.env import DiagramEnv
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -116,5 +119,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

@@ -12,7 +12,7 @@ episode, the quantity training maximises) is measured at both. The same is done 
 along a direction that carries no information. A useful critic gives R(+) > R(-) along d, by
 more than along the random directions.
 
-Run: ``.venv/bin/python scripts/actor_step_check.py RUN_DIR [--scenario all_situation]
+Run: ``.venv/bin/python -m scripts.probes.actor_step_check RUN_DIR [--scenario all_situation]
 [--rms 0.005 0.01 0.02] [--random 4] [--bias] [--window T0 T1] [--td3 KEY=VALUE]
 [--set NAME=VALUE]``. It also prints the critic's mean dQ1/da over the states, and with ``--bias``
 the return's change when each action's output bias alone moves by +-rms.
@@ -25,12 +25,15 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from run_dir import add_run_args, load_trainer, simulator_overrides  # noqa: E402
+from cli import run_guarded
+
+from .run_dir import add_run_args, load_trainer, simulator_overrides
 
 
 def main() -> int:
+    # torch (the learn extra) is imported when the probe runs, so that --help works without it
     import torch
+
     from controllers.env import DiagramEnv
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -132,5 +135,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cli import run_guarded
     sys.exit(run_guarded(main, os.path.basename(__file__)))

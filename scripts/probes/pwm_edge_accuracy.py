@@ -7,21 +7,23 @@ base steps of 10 µs and 1 µs, and prints u_dc's mean and peak-to-peak and the 
 rms over 0.5–1 s, and each model's rms difference from the edges-inside-the-step model at 1 µs
 (the finest; the table in docs/crh5.md).
 
-Run: ``.venv/bin/python scripts/pwm_edge_accuracy.py`` (about a minute).
+Run: ``.venv/bin/python -m scripts.probes.pwm_edge_accuracy`` (about a minute).
 """
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
+import blocksim
+
+from .. import REPO
 
 
 def main() -> int:
-    import blocksim
+    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()   # no options: --help only
     diagram = os.path.join(REPO, "diagrams", "dual_rectifier_pi.yaml")
     variants = [("edges on the grid, 10 µs", 0, 1e-5), ("edges inside the step, 10 µs", 1, 1e-5),
                 ("edges on the grid, 1 µs", 0, 1e-6), ("edges inside the step, 1 µs", 1, 1e-6)]

@@ -9,12 +9,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import sys
 from typing import Iterator
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if REPO not in sys.path:
-    sys.path.insert(0, REPO)
+from cli import set_overrides
+
+from .. import REPO
 
 
 def add_run_args(ap: argparse.ArgumentParser, simulator: bool = True) -> None:
@@ -32,7 +31,6 @@ def add_run_args(ap: argparse.ArgumentParser, simulator: bool = True) -> None:
 
 def simulator_overrides(args: argparse.Namespace) -> dict[str, str]:
     """The --set pairs as a parameter-override dict (``blocksim``'s own parser: cli.set_overrides)."""
-    from cli import set_overrides
     return set_overrides(args.set)
 
 
@@ -40,6 +38,7 @@ def load_trainer(args: argparse.Namespace):
     """The run's Trainer with its checkpoint loaded (networks, replay, counters). The actor's size
     is the checkpoint's unless --td3 gives one: the runs made before the diagrams' linear actor
     (``actor_hidden: []``) have the 64-32 one."""
+    # torch (the learn extra) is imported when a probe loads a run
     import torch
 
     from controllers.train import Trainer, parse_config_overrides

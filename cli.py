@@ -2,19 +2,55 @@
 
 A mistake in a diagram prints ``FILE:LINE:COL: error: ...`` and exits 2 (no traceback);
 a run stopped by Ctrl-C or SIGTERM keeps every flushed chunk in its HDF5 file and exits 130.
+
+Each verb is a pair of functions: ``add_VERB`` declares its parser, ``cmd_VERB`` runs it. A command
+reports a user's mistake by raising it (a DiagramError, a :class:`CommandError`, or inside
+:func:`errors_at` an error type it names); :func:`run_guarded`, which runs every command, turns
+each into its one line on stderr and its exit status.
+
+The commands import the engine modules they use when they run, not at the top: numba (the
+compiler, the simulation) and matplotlib (the plots) take seconds to import, which ``blocksim
+--help``, ``blocksim metrics`` or a mistyped option should not wait for; the trainer needs the
+optional torch.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
 import time
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 EXIT_MISMATCH = 1
 EXIT_DIAGRAM = 2
 EXIT_INTERRUPTED = 130
+
+
+class CommandError(Exception):
+    """A command's refusal: one line on stderr and an exit status, no traceback (printed by
+    :func:`run_guarded`). With ``where`` the line is ``WHERE: error: MESSAGE``, else ``MESSAGE``."""
+
+    def __init__(self, message: str, where: str | None = None, exit_code: int = EXIT_DIAGRAM) -> None:
+        super().__init__(f"{where}: error: {message}" if where is not None else message)
+        self.exit_code = exit_code
+
+
+@contextlib.contextmanager
+def errors_at(where: str, *kinds: type[Exception] | tuple[type[Exception], str],
+              exit_code: int = EXIT_DIAGRAM) -> Iterator[None]:
+    """Inside the block an exception of one of ``kinds`` is a user's mistake: it becomes a
+    :class:`CommandError` ``WHERE: error: MESSAGE`` with ``exit_code``. A kind given as
+    (type, template) words the message as ``template.format(message)``; a KeyError's message is
+    its argument (not its quoted repr)."""
+    templates = {k[0] if isinstance(k, tuple) else k: k[1] if isinstance(k, tuple) else "{}" for k in kinds}
+    try:
+        yield
+    except tuple(templates) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        template = next(t for kind, t in templates.items() if isinstance(exc, kind))
+        raise CommandError(template.format(message), where, exit_code) from None
 
 
 def set_overrides(items: Sequence[str] | None) -> dict[str, str]:
@@ -43,6 +79,27 @@ def _log_path(model, out: str | None) -> str:
     template = model.log.get("file") or "runs/{name}.h5"
     scenario = model.scenario["name"] if model.scenario else "default"
     return template.format(name=model.name, scenario=scenario)
+
+
+def add_set(p: argparse.ArgumentParser) -> None:
+    """The options of every verb that loads a diagram: ``--set`` and ``--scenario``."""
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a diagram parameter (NAME) or a block parameter (block.param); repeatable")
+    p.add_argument("--scenario", metavar="NAME",
+                   help="scenario file, or its name under the diagram's scenarios/ folder (default: the "
+                        "diagram's 'scenario' key)")
+
+
+def add_run(sub: argparse._SubParsersAction) -> None:
+    """``blocksim run``."""
+    p = sub.add_parser("run", help="simulate a diagram and log to HDF5")
+    p.add_argument("diagram")
+    p.add_argument("--out", help="HDF5 log path (default: the diagram's log.file, else runs/{name}.h5)")
+    p.add_argument("--stop-time", type=float, help="simulated seconds (default: the solver's stop_time)")
+    p.add_argument("--seed", type=int, help="random seed (default: the diagram's seed, else 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set(p)
+    p.set_defaults(func=cmd_run)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -93,39 +150,53 @@ def _matrix(text: str, flag: str) -> list[list[float]]:
     return [[float(v) for v in r] for r in value]
 
 
+def add_train(sub: argparse._SubParsersAction) -> None:
+    """``blocksim train``."""
+    p = sub.add_parser("train", help="train the diagram's DRL agent block with TD3 (its 'training' section)")
+    p.add_argument("diagram")
+    p.add_argument("--episodes", type=int, help="episodes (default: the training section's)")
+    p.add_argument("--seed", type=int, help="seed of the networks, the noise and the scenario draws (default 0)")
+    p.add_argument("--out", help="output folder (default runs/train-DIAGRAM)")
+    p.add_argument("--resume", metavar="CHECKPOINT", help="continue from a checkpoint.pt of the same run")
+    p.add_argument("--td3", action="append", metavar="KEY=VALUE", help="override a TD3Config field; repeatable")
+    p.add_argument("--per", choices=["on", "off"], help="prioritized replay on or off (default: the diagram's)")
+    p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
+    p.add_argument("--from-scratch", action="store_true",
+                   help="the study's method: ignore the training section's init_linear and its TD3 overrides "
+                        "(the actor starts from its Glorot initialisation, the preset's values hold)")
+    p.add_argument("--init-linear", metavar="MATRIX",
+                   help="warm-start gains in place of the training section's init_linear, one row per action, "
+                        "as a YAML matrix: \"[[2.16, 0, 34], [0, -4, 0]]\"")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set(p)
+    p.set_defaults(func=cmd_train)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     try:
-        from controllers.train import Trainer, parse_config_overrides
+        from controllers.learning.train import Trainer, parse_config_overrides
     except ImportError as exc:
-        print(f"blocksim train needs the learn extra (torch): pip install -c constraints.txt -e \".[learn]\" "
-              f"({exc})", file=sys.stderr)
-        return EXIT_DIAGRAM
-    try:
+        raise CommandError("blocksim train needs the learn extra (torch): pip install -c constraints.txt "
+                           f"-e \".[learn]\" ({exc})") from None
+    with errors_at("blocksim train", ValueError):
         td3 = parse_config_overrides(args.td3 or [])
         init_linear = _matrix(args.init_linear, "--init-linear") if args.init_linear is not None else None
-    except ValueError as exc:
-        print(f"blocksim train: error: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
     out = args.out or os.path.join("runs", "train-" + os.path.splitext(os.path.basename(args.diagram))[0])
-    try:
+    with errors_at(args.diagram, ValueError):
         trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
                           td3_overrides=td3, overrides=set_overrides(args.set),
                           prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward,
                           from_scratch=args.from_scratch, init_linear=init_linear)
         if args.resume:
             trainer.load_checkpoint(args.resume)
-    except ValueError as exc:
-        print(f"{args.diagram}: error: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
     print(f"training {trainer.spec.agent} of {args.diagram}: {trainer.spec.episodes} episodes of "
           f"{trainer.stop_time:g} s ({trainer.agent_steps_per_episode} agent steps), seed {trainer.seed}, "
           f"{'prioritized' if trainer.spec.prioritized else 'uniform'} replay; output in {out}")
     try:
         curves = trainer.train(progress=not args.no_progress, log=print)
     except KeyboardInterrupt:
-        print(f"blocksim: training interrupted after {trainer.episode_index} episodes; continue with "
-              f"--resume {os.path.join(out, 'checkpoint.pt')}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        raise CommandError(f"blocksim: training interrupted after {trainer.episode_index} episodes; continue with "
+                           f"--resume {os.path.join(out, 'checkpoint.pt')}", exit_code=EXIT_INTERRUPTED) from None
     last = curves[-1] if curves else None
     if last:
         print(f"done: {len(curves)} episodes, last reward {last['reward']:.2f}; policy {os.path.join(out, 'policy.npz')}, "
@@ -148,15 +219,25 @@ def add_band(p: argparse.ArgumentParser) -> None:
                         "band (default 0.02)")
 
 
+def add_compare(sub: argparse._SubParsersAction) -> None:
+    """``blocksim compare``."""
+    p = sub.add_parser("compare", help="run several diagrams on one scenario: one metrics table, one overlay figure")
+    p.add_argument("diagrams", nargs="+", metavar="DIAGRAM")
+    p.add_argument("--out", default=os.path.join("runs", "compare"), help="folder of the logs (default runs/compare)")
+    p.add_argument("-o", "--output", help="PNG path (default OUT/compare-SCENARIO.png)")
+    p.add_argument("--seed", type=int, help="seed of the scenario's random draws (default: its own)")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    add_band(p)
+    add_set(p)
+    p.set_defaults(func=cmd_compare)
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from blocksim.compare import format_table, plot_overlay, run_compare
     from blocksim.metrics import MetricsError
-    try:
+    with errors_at("blocksim compare", MetricsError, exit_code=EXIT_MISMATCH):
         rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set),
                            band=args.band)
-    except MetricsError as exc:
-        print(f"blocksim compare: error: {exc}", file=sys.stderr)
-        return EXIT_MISMATCH
     scen = rows[0]["scenario"] if rows else ""
     print(f"scenario: {scen}" + (f", seed {args.seed}" if args.seed is not None else "")
           + (f", settling band +-{args.band * 100:g} %" if args.band is not None else ""))
@@ -167,22 +248,35 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_metrics(sub: argparse._SubParsersAction) -> None:
+    """``blocksim metrics``."""
+    p = sub.add_parser("metrics", help="DC-link overshoot, settling time and ripple, THD and power factor of a "
+                                       "log with a metrics attribute")
+    p.add_argument("h5")
+    p.add_argument("--segments", action="store_true",
+                   help="one column per segment of the scenario, then the whole run (default: the whole run)")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
+    add_band(p)
+    p.set_defaults(func=cmd_metrics)
+
+
 def cmd_metrics(args: argparse.Namespace) -> int:
     import json
     from blocksim.metrics import MetricsError, compute, format_table, to_jsonable
     if not os.path.exists(args.h5):
-        print(f"{args.h5}: error: no such file", file=sys.stderr)
-        return EXIT_DIAGRAM
-    try:
+        raise CommandError("no such file", args.h5)
+    with errors_at(args.h5, MetricsError, (OSError, "cannot read the log: {}")):
         rows = compute(args.h5, segments=args.segments, band=args.band)
-    except MetricsError as exc:
-        print(f"{args.h5}: error: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
-    except OSError as exc:
-        print(f"{args.h5}: error: cannot read the log: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
     print(json.dumps(to_jsonable(rows), indent=1) if args.json else format_table(rows))
     return 0
+
+
+def add_check(sub: argparse._SubParsersAction) -> None:
+    """``blocksim check``."""
+    p = sub.add_parser("check", help="validate a diagram and print its sorted schedule")
+    p.add_argument("diagram")
+    add_set(p)
+    p.set_defaults(func=cmd_check)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -203,6 +297,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_blocks(sub: argparse._SubParsersAction) -> None:
+    """``blocksim blocks``."""
+    p = sub.add_parser("blocks", help="list block types with their ports and parameters")
+    p.add_argument("--markdown", nargs="?", const="", metavar="PATH",
+                   help="write the block reference as Markdown (default docs/blocks.md)")
+    p.set_defaults(func=cmd_blocks)
+
+
 def cmd_blocks(args: argparse.Namespace) -> int:
     from blocksim.docs import block_reference_markdown, block_listing
     if args.markdown is not None:
@@ -216,122 +318,8 @@ def cmd_blocks(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_plot(args: argparse.Namespace) -> int:
-    from blocksim.metrics import MetricsError
-    from blocksim.plotting import plot_preset, plot_signals
-    if not os.path.exists(args.h5):
-        print(f"{args.h5}: error: no such file", file=sys.stderr)
-        return EXIT_DIAGRAM
-    if bool(args.signals) == bool(args.preset):
-        print(f"{args.h5}: error: give either signals or --preset", file=sys.stderr)
-        return EXIT_DIAGRAM
-    try:
-        if args.preset:
-            plot_preset(args.h5, args.preset, args.output, start=args.start, end=args.end)
-        else:
-            plot_signals(args.h5, args.signals, args.output, start=args.start, end=args.end)
-    except KeyError as exc:
-        print(f"{args.h5}: error: {exc.args[0]}", file=sys.stderr)
-        return EXIT_DIAGRAM
-    except MetricsError as exc:
-        print(f"{args.h5}: error: {exc}", file=sys.stderr)
-        return EXIT_DIAGRAM
-    print(f"wrote {args.output}")
-    return 0
-
-
-def cmd_graph(args: argparse.Namespace) -> int:
-    from blocksim.compiler import build_layout
-    from blocksim.plotting import draw_graph
-    model, overrides = _load(args.diagram, args.set, args.scenario)
-    if not args.output.endswith((".svg", ".png", ".dot")):
-        print(f"{args.output}: error: the output must end in .svg, .png or .dot", file=sys.stderr)
-        return EXIT_DIAGRAM
-    draw_graph(build_layout(model, overrides), args.output)
-    print(f"wrote {args.output}")
-    return 0
-
-
-def cmd_golden(args: argparse.Namespace) -> int:
-    from blocksim import golden
-    model, overrides = _load(args.diagram, args.set, args.scenario)
-    sim = model.compile(overrides)
-    if args.action == "record":
-        golden.record(sim, args.golden, rtol=args.rtol, atol=args.atol, stop_time=args.stop_time)
-        print(f"recorded {args.golden} from {args.diagram} (rtol {args.rtol:g}, atol {args.atol:g})")
-        return 0
-    if not os.path.exists(args.golden):
-        print(f"{args.golden}: error: no such golden file", file=sys.stderr)
-        return EXIT_DIAGRAM
-    rows = golden.compare(sim, args.golden)
-    print(golden.format_report(rows))
-    bad = [r for r in rows if not r.ok]
-    print(f"{len(rows) - len(bad)} of {len(rows)} signals within tolerance of {args.golden}")
-    return EXIT_MISMATCH if bad else 0
-
-
-def build_parser() -> argparse.ArgumentParser:
-    from blocksim import __version__
-    parser = argparse.ArgumentParser(prog="blocksim", description="Block-diagram simulator: YAML diagrams compiled "
-                                     "into one numba schedule.")
-    parser.add_argument("--version", action="version", version=f"blocksim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    def add_set(p):
-        p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                       help="override a diagram parameter (NAME) or a block parameter (block.param); repeatable")
-        p.add_argument("--scenario", metavar="NAME",
-                       help="scenario file, or its name under the diagram's scenarios/ folder (default: the "
-                            "diagram's 'scenario' key)")
-
-    p = sub.add_parser("run", help="simulate a diagram and log to HDF5")
-    p.add_argument("diagram")
-    p.add_argument("--out", help="HDF5 log path (default: the diagram's log.file, else runs/{name}.h5)")
-    p.add_argument("--stop-time", type=float, help="simulated seconds (default: the solver's stop_time)")
-    p.add_argument("--seed", type=int, help="random seed (default: the diagram's seed, else 0)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_set(p)
-    p.set_defaults(func=cmd_run)
-
-    p = sub.add_parser("train", help="train the diagram's DRL agent block with TD3 (its 'training' section)")
-    p.add_argument("diagram")
-    p.add_argument("--episodes", type=int, help="episodes (default: the training section's)")
-    p.add_argument("--seed", type=int, help="seed of the networks, the noise and the scenario draws (default 0)")
-    p.add_argument("--out", help="output folder (default runs/train-DIAGRAM)")
-    p.add_argument("--resume", metavar="CHECKPOINT", help="continue from a checkpoint.pt of the same run")
-    p.add_argument("--td3", action="append", metavar="KEY=VALUE", help="override a TD3Config field; repeatable")
-    p.add_argument("--per", choices=["on", "off"], help="prioritized replay on or off (default: the diagram's)")
-    p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
-    p.add_argument("--from-scratch", action="store_true",
-                   help="the study's method: ignore the training section's init_linear and its TD3 overrides "
-                        "(the actor starts from its Glorot initialisation, the preset's values hold)")
-    p.add_argument("--init-linear", metavar="MATRIX",
-                   help="warm-start gains in place of the training section's init_linear, one row per action, "
-                        "as a YAML matrix: \"[[2.16, 0, 34], [0, -4, 0]]\"")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_set(p)
-    p.set_defaults(func=cmd_train)
-
-    p = sub.add_parser("compare", help="run several diagrams on one scenario: one metrics table, one overlay figure")
-    p.add_argument("diagrams", nargs="+", metavar="DIAGRAM")
-    p.add_argument("--out", default=os.path.join("runs", "compare"), help="folder of the logs (default runs/compare)")
-    p.add_argument("-o", "--output", help="PNG path (default OUT/compare-SCENARIO.png)")
-    p.add_argument("--seed", type=int, help="seed of the scenario's random draws (default: its own)")
-    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
-    add_band(p)
-    add_set(p)
-    p.set_defaults(func=cmd_compare)
-
-    p = sub.add_parser("check", help="validate a diagram and print its sorted schedule")
-    p.add_argument("diagram")
-    add_set(p)
-    p.set_defaults(func=cmd_check)
-
-    p = sub.add_parser("blocks", help="list block types with their ports and parameters")
-    p.add_argument("--markdown", nargs="?", const="", metavar="PATH",
-                   help="write the block reference as Markdown (default docs/blocks.md)")
-    p.set_defaults(func=cmd_blocks)
-
+def add_plot(sub: argparse._SubParsersAction) -> None:
+    """``blocksim plot``."""
     p = sub.add_parser("plot", help="plot logged signals (or a preset figure) to PNG")
     p.add_argument("h5")
     p.add_argument("signals", nargs="*", metavar="SIGNAL", help="block.port or sub/block.port")
@@ -343,21 +331,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--end", type=float, help="last time to plot [s]")
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("metrics", help="DC-link overshoot, settling time and ripple, THD and power factor of a "
-                                       "log with a metrics attribute")
-    p.add_argument("h5")
-    p.add_argument("--segments", action="store_true",
-                   help="one column per segment of the scenario, then the whole run (default: the whole run)")
-    p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
-    add_band(p)
-    p.set_defaults(func=cmd_metrics)
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    from blocksim.metrics import MetricsError
+    from blocksim.plotting import plot_preset, plot_signals
+    if not os.path.exists(args.h5):
+        raise CommandError("no such file", args.h5)
+    if bool(args.signals) == bool(args.preset):
+        raise CommandError("give either signals or --preset", args.h5)
+    with errors_at(args.h5, KeyError, MetricsError):
+        if args.preset:
+            plot_preset(args.h5, args.preset, args.output, start=args.start, end=args.end)
+        else:
+            plot_signals(args.h5, args.signals, args.output, start=args.start, end=args.end)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def add_graph(sub: argparse._SubParsersAction) -> None:
+    """``blocksim graph``."""
     p = sub.add_parser("graph", help="draw the diagram (rates coloured) to SVG, PNG or DOT")
     p.add_argument("diagram")
     p.add_argument("-o", "--output", required=True)
     add_set(p)
     p.set_defaults(func=cmd_graph)
 
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from blocksim.compiler import build_layout
+    from blocksim.plotting import draw_graph
+    model, overrides = _load(args.diagram, args.set, args.scenario)
+    if not args.output.endswith((".svg", ".png", ".dot")):
+        raise CommandError("the output must end in .svg, .png or .dot", args.output)
+    draw_graph(build_layout(model, overrides), args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def add_golden(sub: argparse._SubParsersAction) -> None:
+    """``blocksim golden``."""
     p = sub.add_parser("golden", help="record or compare a golden-waveform reference")
     p.add_argument("action", choices=["record", "compare"])
     p.add_argument("diagram")
@@ -367,6 +379,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, help="record: simulated seconds")
     add_set(p)
     p.set_defaults(func=cmd_golden)
+
+
+def cmd_golden(args: argparse.Namespace) -> int:
+    from blocksim import golden
+    model, overrides = _load(args.diagram, args.set, args.scenario)
+    sim = model.compile(overrides)
+    if args.action == "record":
+        golden.record(sim, args.golden, rtol=args.rtol, atol=args.atol, stop_time=args.stop_time)
+        print(f"recorded {args.golden} from {args.diagram} (rtol {args.rtol:g}, atol {args.atol:g})")
+        return 0
+    if not os.path.exists(args.golden):
+        raise CommandError("no such golden file", args.golden)
+    rows = golden.compare(sim, args.golden)
+    print(golden.format_report(rows))
+    bad = [r for r in rows if not r.ok]
+    print(f"{len(rows) - len(bad)} of {len(rows)} signals within tolerance of {args.golden}")
+    return EXIT_MISMATCH if bad else 0
+
+
+#: The verbs in the order ``blocksim --help`` lists them.
+VERBS = (add_run, add_train, add_compare, add_check, add_blocks, add_plot, add_metrics, add_graph, add_golden)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``blocksim`` argument parser: one subparser per verb (:data:`VERBS`)."""
+    from blocksim import __version__
+    parser = argparse.ArgumentParser(prog="blocksim", description="Block-diagram simulator: YAML diagrams compiled "
+                                     "into one numba schedule.")
+    parser.add_argument("--version", action="version", version=f"blocksim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add_verb in VERBS:
+        add_verb(sub)
     return parser
 
 
@@ -379,10 +423,11 @@ def _on_signal(signum, frame):
 
 
 def run_guarded(func: Callable[[], int], label: str = "blocksim") -> int:
-    """``func()`` with the command line's handling of a user's mistakes and interruptions: a
-    DiagramError prints its file:line:col message (exit 2), a SimulationError ``label: error: ...``
-    (exit 1), an interruption a line (exit 130); no traceback. The scripts in ``scripts/`` run
-    their ``main`` through it too."""
+    """``func()`` with the command line's handling of a user's mistakes and interruptions, the
+    one place that prints them: a DiagramError prints its file:line:col message (exit 2), a
+    CommandError its line (its exit status), a SimulationError ``label: error: ...`` (exit 1), an
+    interruption a line (exit 130); no traceback. The scripts in ``scripts/`` run their ``main``
+    through it too."""
     from blocksim.errors import DiagramError, SimulationError
     from blocksim.simulation import Interrupted
     try:
@@ -390,6 +435,9 @@ def run_guarded(func: Callable[[], int], label: str = "blocksim") -> int:
     except DiagramError as exc:
         print(exc.format(), file=sys.stderr)
         return EXIT_DIAGRAM
+    except CommandError as exc:
+        print(exc, file=sys.stderr)
+        return exc.exit_code
     except SimulationError as exc:
         print(f"{label}: error: {exc}", file=sys.stderr)
         return EXIT_MISMATCH

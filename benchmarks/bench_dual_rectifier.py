@@ -88,11 +88,11 @@ RUN, RAMP_DOWN, OPEN, WAIT_LOCK, RAMP_REF, RAMP_LOAD = 0.0, 1.0, 2.0, 3.0, 4.0, 
 PLL_K, PLL_KP, PLL_KI = math.sqrt(2.0), 92.0, 4232.0
 PLL_W0, PLL_WMIN, PLL_WMAX, PLL_AMIN = 100.0 * math.pi, 2.0 * math.pi * 40.0, 2.0 * math.pi * 60.0, 1.0
 TWO_PI = 2.0 * math.pi
-# current loops (controllers/dq_current_loop.yaml): SOGI at 100 pi, PI 1.8 / 50 limited to +-1500 V
+# current loops (diagrams/lib/dq_current_loop.yaml): SOGI at 100 pi, PI 1.8 / 50 limited to +-1500 V
 SOGI_K, SOGI_W = math.sqrt(2.0), 100 * math.pi
 KP_I, KI_I, U_PI_MAX = 1.8, 50.0, 1500.0
 WL = (100 * math.pi) * 5.4e-3          # omega_rad_s * ln_h (ln_ctrl_h)
-# voltage loop (controllers/voltage_loop.yaml): PI 0.54 / 8.5 limited to +-533 A, 2 bridges
+# voltage loop (diagrams/lib/voltage_loop.yaml): PI 0.54 / 8.5 limited to +-533 A, 2 bridges
 KP_V, KI_V, ID_MAX = 0.54, 8.5, 533.0
 SHARE = 2 / 2
 ED_LO, ED_HI = 100.0, 1.0e9

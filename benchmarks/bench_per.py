@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark: prioritized replay (controllers/replay.py) on a full buffer of 1e6 transitions.
+"""Benchmark: prioritized replay (controllers/learning/replay.py) on a full buffer of 1e6 transitions.
 
 Times, each as the median (and best) of --reps repetitions after warm-up (JIT and caches):
   * the tree draw of a batch of 512: the uniforms from the Generator, the stratified
@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _bench import fmt_time, machine_line  # noqa: E402
 
-from controllers.replay import PrioritizedReplay, beta_schedule  # noqa: E402
+from controllers.learning.replay import PrioritizedReplay, beta_schedule  # noqa: E402
 
 GOAL_SAMPLE_S = 100e-6
 

@@ -29,9 +29,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _bench import REPO, machine_line  # noqa: E402
 
-from controllers.replay import PrioritizedReplay  # noqa: E402
-from controllers.td3 import time_update  # noqa: E402
-from controllers.train import Trainer  # noqa: E402
+from controllers.learning.replay import PrioritizedReplay  # noqa: E402
+from controllers.learning.td3 import time_update  # noqa: E402
+from controllers.learning.train import Trainer  # noqa: E402
 
 GOAL_EPISODE_S = 30.0
 GOAL_PER_SAMPLE_S = 100e-6

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Baseline: Stable-Baselines3's TD3 on the same environment as ``blocksim train``.
 
-The environment is ``controllers.env.DiagramEnv`` over ``diagrams/dual_rectifier_drl.yaml`` (its
+The environment is ``controllers.learning.env.DiagramEnv`` over ``diagrams/dual_rectifier_drl.yaml`` (its
 ``environment:`` section: the agent block driven in external mode, the same observation
 normalisation, reward scale and 500 V termination as the training section), on the
 all-situation scenario with the neutral section moved by each reset's seed. The hyperparameters
@@ -41,8 +41,9 @@ def main() -> None:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from controllers.env import DiagramEnv
-    from controllers.policy import Policy, from_torch
+    from controllers.learning.env import DiagramEnv
+    from controllers.learning.torch_policy import from_torch
+    from controllers.runtime.policy import Policy
 
     torch.set_num_threads(1)
     diagram = os.path.join(REPO, "diagrams", "dual_rectifier_drl.yaml")

@@ -85,8 +85,8 @@ blocks:
   p_seq:  {type: math.Product, params: {ops: "**"}, sample_time: ts_ctrl_s}
   p_load: {type: math.Sum, params: {signs: "++"}, sample_time: ts_ctrl_s}
   load:   {type: traction.ConstantPowerLoad, params: {udc_min_v: udc_min_load_v}}
-  ca:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
-  cb:     {type: subsystem, file: ../controllers/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
+  ca:     {type: subsystem, file: lib/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
+  cb:     {type: subsystem, file: lib/drl_bridge.yaml, params: {ts_s: ts_ctrl_s}}
   # the agent: observation [e_udc, e_iq, e_iq1, their integrals, i_d, i_d1, P/e_d], actions [U_dRL, U_qRL, U_qRL1]
   # the voltage error averaged over the agent's period before the agent samples it: sampled
   # at 1 kHz without it, the switching ripple aliases into a mean offset of 1 to 3 V that the

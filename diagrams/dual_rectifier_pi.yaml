@@ -56,11 +56,11 @@ blocks:
   e_split: {type: routing.Demux, params: {n_outputs: 2}}
   i_split: {type: routing.Demux, params: {n_outputs: 2}}
   pll:    {type: grid.SOGIPLL, params: {external_hold: level}, sample_time: ts_ctrl_s}
-  vloop:  {type: subsystem, file: ../controllers/voltage_loop.yaml,
+  vloop:  {type: subsystem, file: lib/voltage_loop.yaml,
            params: {kp_a_v: kp_v, ki_a_vs: ki_v, n_bridges: 2, id_max_a: id_max_a, ts_s: ts_ctrl_s}}
-  ca:     {type: subsystem, file: ../controllers/dq_current_loop.yaml,
+  ca:     {type: subsystem, file: lib/dq_current_loop.yaml,
            params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
-  cb:     {type: subsystem, file: ../controllers/dq_current_loop.yaml,
+  cb:     {type: subsystem, file: lib/dq_current_loop.yaml,
            params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
   ba:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 0, dt_s: dt_s}}
   bb:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 90, dt_s: dt_s}}

@@ -54,9 +54,9 @@ blocks:
            sample_time: ts_ctrl_s}
   xf:     {type: power.Transformer, params: {ratio: ratio, ln_h: ln_h, rn_ohm: rn_ohm}}
   pll:    {type: grid.SOGIPLL, params: {external_hold: level}, sample_time: ts_ctrl_s}
-  vloop:  {type: subsystem, file: ../controllers/voltage_loop.yaml,
+  vloop:  {type: subsystem, file: lib/voltage_loop.yaml,
            params: {kp_a_v: kp_v, ki_a_vs: ki_v, n_bridges: 1, id_max_a: id_max_a, ts_s: ts_ctrl_s}}
-  ca:     {type: subsystem, file: ../controllers/dq_current_loop.yaml,
+  ca:     {type: subsystem, file: lib/dq_current_loop.yaml,
            params: {kp_v_a: kp_i, ki_v_as: ki_i, ln_h: ln_ctrl_h, ts_s: ts_ctrl_s}}
   ba:     {type: subsystem, file: lib/bridge_switching.yaml, params: {shift_deg: 0, dt_s: dt_s}}
   dc:     {type: power.DCLink, params: {cd_f: cd_f, filter: filter_on, udc0_v: udc0_v, chopper_on_v: chopper_on_v, l2_h: 2 * 0.84e-3, c2_f: 1.5e-3}}

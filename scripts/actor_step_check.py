@@ -31,7 +31,7 @@ from run_dir import add_run_args, load_trainer, simulator_overrides  # noqa: E40
 
 def main() -> int:
     import torch
-    from controllers.env import DiagramEnv
+    from controllers.learning.env import DiagramEnv
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_run_args(ap)

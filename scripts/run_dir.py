@@ -42,7 +42,7 @@ def load_trainer(args: argparse.Namespace):
     (``actor_hidden: []``) have the 64-32 one."""
     import torch
 
-    from controllers.train import Trainer, parse_config_overrides
+    from controllers.learning.train import Trainer, parse_config_overrides
     path = os.path.join(args.run_dir, "checkpoint.pt")
     overrides = parse_config_overrides(args.td3)
     saved = torch.load(path, weights_only=True)["td3"]["config"].get("actor_hidden")

@@ -7,7 +7,7 @@ the training section's warm start), the linear policy
     U_qRL = -Kc_q e_iq - Ki_q int e_iq - w L id          (U_qRL1 likewise)
 
 with the PI's w L and the windings' R, embedded in the agent's actor exactly as
-``training.init_linear`` is (``controllers.train.embed_linear``), is run on each scenario with
+``training.init_linear`` is (``controllers.learning.train.embed_linear``), is run on each scenario with
 ``blocksim compare``'s metrics; one Markdown table of peak |u_dc - U*|, IAE and the episode's
 return (the sum of the reward, what TD3 maximises) per scenario (``--full``: every column of
 ``blocksim compare``). ``--kc-q kc`` sets Kc_q equal to Kc (the warm start before 2026-12-14b,
@@ -48,9 +48,9 @@ def gains(kc_v_a: float, kp_v_a_v: float = KP_V_A_V, ki_v_a_vs: float = KI_V_A_V
 def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
     """Write the warm-start policy of the physical gain matrix ``k`` as the trainer would (same
     actor, same file)."""
-    from controllers.policy import from_torch
-    from controllers.td3 import TD3, TD3Config
-    from controllers.train import embed_linear, training_spec
+    from controllers.learning.torch_policy import from_torch
+    from controllers.learning.td3 import TD3, TD3Config
+    from controllers.learning.train import embed_linear, training_spec
     spec = training_spec(diagram)
     sizes = {key: spec.config[key] for key in ("hidden", "actor_hidden") if key in spec.config}
     cfg = TD3Config.preset(spec.preset).with_overrides(sizes)

@@ -37,8 +37,8 @@ def episode_of(path: str) -> int:
 def main() -> int:
     import blocksim
     from cli import set_overrides
-    from controllers.agent import agent_views
-    from controllers.policy import Policy, pack
+    from controllers.runtime.agent import agent_views
+    from controllers.runtime.policy import Policy, pack
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("diagram")

@@ -7,7 +7,7 @@ import pytest
 
 import blocksim
 from blocksim.errors import DiagramError
-from controllers.policy import Policy, forward
+from controllers.runtime.policy import Policy, forward
 
 
 def _policy(n_err: int, n_act: int, seed: int = 0) -> Policy:

@@ -11,7 +11,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 
 from blocksim.errors import DiagramError
-from controllers.env import DiagramEnv
+from controllers.learning.env import DiagramEnv
 
 from test_train import _policy, _write
 

@@ -1,7 +1,8 @@
-"""The DRL agent's policy (controllers/policy.py): the numba forward against torch, the packed
+"""The DRL agent's policy (controllers/runtime/policy.py): the numba forward against torch, the packed
 layout, and the policy file format (round trip, safe loading, clear errors)."""
 from __future__ import annotations
 
+import ast
 import json
 import os
 import subprocess
@@ -10,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from controllers.policy import (
+from controllers.runtime.policy import (
     FORMAT_VERSION,
     STD_FLOOR,
     Policy,
@@ -64,7 +65,7 @@ def test_numba_forward_equals_torch(sizes: list[int], activation: str) -> None:
     torch = pytest.importorskip("torch")
     from torch import nn
 
-    from controllers.policy import from_torch
+    from controllers.learning.torch_policy import from_torch
 
     torch.manual_seed(sum(sizes))
     layers: list[nn.Module] = []
@@ -99,7 +100,7 @@ def test_numba_forward_equals_torch(sizes: list[int], activation: str) -> None:
 @pytest.mark.parametrize("sizes", SHAPES, ids=lambda s: "x".join(map(str, s)))
 def test_to_torch_matches_numba_and_round_trips(sizes: list[int], activation: str) -> None:
     torch = pytest.importorskip("torch")
-    from controllers.policy import from_torch, to_torch
+    from controllers.learning.torch_policy import from_torch, to_torch
 
     policy = glorot_policy(sizes, activation, seed=3, zero_std=True)
     module = to_torch(policy)
@@ -118,7 +119,7 @@ def test_from_torch_rejects_unsupported_structures() -> None:
     torch = pytest.importorskip("torch")
     from torch import nn
 
-    from controllers.policy import from_torch
+    from controllers.learning.torch_policy import from_torch
 
     f64 = {"dtype": torch.float64}
     with pytest.raises(ValueError, match="end with nn.Tanh"):
@@ -132,10 +133,33 @@ def test_from_torch_rejects_unsupported_structures() -> None:
         from_torch(nn.Linear(2, 3))
 
 
-def test_module_imports_without_torch() -> None:
-    code = "import sys, controllers.policy; print('torch' in sys.modules)"
+def test_runtime_imports_without_torch() -> None:
+    """Running a diagram with an agent needs no torch: importing the runtime half (the blocks
+    registered, a policy file loaded) leaves torch unloaded."""
+    code = ("import sys, controllers.runtime.agent, controllers.runtime.policy, controllers.runtime.reward; "
+            "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_runtime_names_no_torch_anywhere() -> None:
+    """No module of controllers/runtime/ imports torch, not even inside a function (a lazy import
+    would only move the failure to the first call)."""
+    found = []
+    folder = os.path.join(REPO, "controllers", "runtime")
+    for name in sorted(os.listdir(folder)):
+        if not name.endswith(".py"):
+            continue
+        path = os.path.join(folder, name)
+        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read(), path)):
+            if isinstance(node, ast.Import):
+                modules = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                modules = [node.module or ""]
+            else:
+                continue
+            found += [f"{name}:{node.lineno}: {m}" for m in modules if m.split(".")[0] == "torch"]
+    assert found == []
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,11 +1,11 @@
-"""Prioritized replay (controllers/replay.py) against independent numpy/scipy references."""
+"""Prioritized replay (controllers/learning/replay.py) against independent numpy/scipy references."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from controllers.replay import (PrioritizedReplay, beta_schedule, find_prefix, sample_stratified,
+from controllers.learning.replay import (PrioritizedReplay, beta_schedule, find_prefix, sample_stratified,
                                 tree_levels, tree_update, tree_update_batch, twin_td_abs)
 
 ALPHA = 0.6
@@ -112,7 +112,7 @@ def test_find_prefix_matches_searchsorted() -> None:
     buf.update_priorities(np.arange(37), rng.exponential(size=37))
     leaves = buf.leaves().copy()
     leaves[[4, 5, 20]] = 0.0    # zero-mass leaves must never be returned
-    from controllers.replay import tree_update_batch
+    from controllers.learning.replay import tree_update_batch
     tree_update_batch(buf.sum_tree, buf.max_tree, np.arange(37), leaves)
     cum = np.cumsum(leaves)
     values = np.concatenate([rng.random(5000) * cum[-1], cum[:-1], [0.0]])

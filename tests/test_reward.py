@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from controllers.reward import X_MAX, quadratic_reward, shaped_reward, shaped_weights
+from controllers.runtime.reward import X_MAX, quadratic_reward, shaped_reward, shaped_weights
 
 
 @pytest.mark.parametrize("x, q1", [(0.0, 8.0), (0.6229, 9.0), (1.6229 ** 2 - 1, 10.0), (1.6229 ** 3 - 1, 11.0),

@@ -1,4 +1,4 @@
-"""Tests of controllers/td3.py: learning against a known optimum (discounted LQR), gradient
+"""Tests of controllers/learning/td3.py: learning against a known optimum (discounted LQR), gradient
 clipping and L2 semantics, noise / update schedules, exact resume."""
 import io
 import math
@@ -9,7 +9,7 @@ import pytest
 torch = pytest.importorskip("torch")
 scipy_linalg = pytest.importorskip("scipy.linalg")
 
-from controllers.td3 import TD3, TD3Config, TwinCritic, clip_grad_per_tensor_  # noqa: E402
+from controllers.learning.td3 import TD3, TD3Config, TwinCritic, clip_grad_per_tensor_  # noqa: E402
 
 
 # ---------------------------------------------------------------------------------------------
@@ -22,7 +22,7 @@ EPISODE = 50
 
 
 class UniformReplay:
-    """Plain uniform ring buffer (the test's own, independent of controllers.replay)."""
+    """Plain uniform ring buffer (the test's own, independent of controllers.learning.replay)."""
 
     def __init__(self, cap, obs_dim, act_dim):
         self.obs = np.zeros((cap, obs_dim), np.float32)

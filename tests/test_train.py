@@ -12,9 +12,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import blocksim
-from controllers.agent import agent_views
-from controllers.policy import Policy, forward
-from controllers.train import Trainer, training_spec
+from controllers.learning.train import Trainer, training_spec
+from controllers.runtime.agent import agent_views
+from controllers.runtime.policy import Policy, forward
 from blocksim.errors import DiagramError
 
 # Two first-order plants x1' = -x1 + a0, x2' = -2 x2 + a1 with the errors e1 = 1 - x1, e2 = -x2;
@@ -201,11 +201,11 @@ def test_init_linear_flag_parses_a_yaml_matrix_or_says_what_it_expects():
 
 
 def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():
-    """controllers.train.n_step_transitions against the definition written out here: windows of
+    """controllers.learning.train.n_step_transitions against the definition written out here: windows of
     n rewards discounted from their start, dropped when any row is invalid or too few rows are
     left; with a termination the windows reaching the last row end there with the terminal reward
     discounted to their start and terminated = 1."""
-    from controllers.train import n_step_transitions
+    from controllers.learning.train import n_step_transitions
     d, m, n, g, scale = 2, 1, 3, 0.9, 2.0
     rng = np.random.default_rng(0)
     rows = np.zeros((12, d + m + 2))
@@ -238,9 +238,9 @@ def test_n_step_transitions_sum_discounted_rewards_and_cut_at_termination():
 
 
 def test_ar1_exploration_noise_has_unit_variance_and_lag_one_correlation_rho():
-    """controllers.train.ar1_noise: the AR(1) definition's stationary moments (variance 1,
+    """controllers.learning.train.ar1_noise: the AR(1) definition's stationary moments (variance 1,
     autocorrelation rho^k at lag k), across calls that carry the state, on 200,000 steps."""
-    from controllers.train import ar1_noise
+    from controllers.learning.train import ar1_noise
     rng = np.random.default_rng(0)
     rho, state, parts = 0.95, None, []
     for _ in range(200):                                      # chunks of 1,000 steps, 2 actions

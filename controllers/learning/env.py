@@ -34,7 +34,7 @@ from blocksim.errors import DiagramError, Location
 from blocksim.model import draw_scenario
 from blocksim.yamlio import key_loc, value_loc
 
-from .agent import agent_views
+from controllers.runtime.agent import agent_views
 
 ENV_KEYS = ("observation", "action", "low", "high", "reward", "period_s", "obs_mean", "obs_std", "reward_scale",
             "terminate", "terminal_reward")
@@ -56,7 +56,7 @@ class DiagramEnv(gym.Env):
         top = probe.loc
         if not isinstance(sec, dict):
             raise DiagramError(f"diagram '{probe.name}' has no 'environment' section (it names the observation, "
-                               "action and reward signals; see controllers/env.py)", top)
+                               "action and reward signals; see controllers/learning/env.py)", top)
         for key in sec:
             if key not in ENV_KEYS:
                 raise DiagramError(f"unknown key '{key}' in 'environment' (known: {', '.join(ENV_KEYS)})",

@@ -46,7 +46,7 @@ Update equations (one call of :meth:`TD3.update`, batch of size M)
   sampling weights ``w_i`` of prioritized replay when given, else ``w_i = 1``); the two losses
   are summed (the critics share no parameter, so this is the same as two separate steps);
 * the priority returned for prioritized replay is ``max(|delta_1|, |delta_2|)`` per sample
-  (the study; same as :func:`controllers.replay.twin_td_abs`);
+  (the study; same as :func:`controllers.learning.replay.twin_td_abs`);
 * every ``policy_delay``-th update: actor loss ``-1/M * sum_i Q1(s_i, pi(s_i))`` (the paper and
   MathWorks: the first critic), gradient w.r.t. the actor parameters only;
 * gradients: each parameter tensor's gradient is clipped separately to l2 norm
@@ -67,7 +67,7 @@ semantics are exactly those of two separate critic networks.
 Measured cost of one :meth:`TD3.update` (study preset, batch 512, hidden (64, 32), obs_dim 8,
 act_dim 2, float32, CPU, torch 2.13 CPU build, 1 intra-op thread, IS weights given; median over
 300 updates, half of them with the actor update): 2.6 to 3.2 ms on the development machine's
-2-core container across repeated runs (2 threads: same). ``python -m controllers.td3``
+2-core container across repeated runs (2 threads: same). ``python -m controllers.learning.td3``
 reproduces the measurement. The issue quotes about 4.5 ms for plain eager PyTorch (not measured
 here on the same machine, so not a like-for-like comparison). Adam dominates (~25 %, the
 per-tensor update of 18 tensors). ``fused=True`` Adam (the same update rule in one kernel per
@@ -318,8 +318,8 @@ def _glorot_(weight: torch.Tensor, fan_in: int, fan_out: int, gen: torch.Generat
 def make_actor(obs_dim: int, act_dim: int, hidden: tuple[int, ...],
                gen: torch.Generator) -> nn.Sequential:
     """Actor MLP ``obs -> [Linear, ReLU]* -> Linear -> Tanh`` (actions in [-1, 1]), Glorot-uniform
-    weights and zero biases. An ``nn.Sequential``, so :func:`controllers.policy.from_torch`
-    exports it as-is."""
+    weights and zero biases. An ``nn.Sequential``, so
+    :func:`controllers.learning.torch_policy.from_torch` exports it as-is."""
     sizes = (obs_dim, *hidden, act_dim)
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
@@ -526,7 +526,7 @@ class TD3:
         ``batch``: an object or mapping with ``obs`` (M, obs_dim), ``action`` (M, act_dim),
         ``reward`` (M,), ``next_obs`` (M, obs_dim), ``terminated`` (M,) (1 = no bootstrap; a
         time-limit end is a truncation and must be 0), e.g. a
-        :class:`controllers.replay.ReplayBatch`. ``is_weights``: (M,) importance-sampling
+        :class:`controllers.learning.replay.ReplayBatch`. ``is_weights``: (M,) importance-sampling
         weights or None (uniform replay).
 
         Returns ``critic_loss`` (float, L_1 + L_2), ``actor_loss`` (float, NaN when the actor
@@ -637,7 +637,7 @@ class TD3:
 
 
 # ---------------------------------------------------------------------------------------------
-# Timing (python -m controllers.td3)
+# Timing (python -m controllers.learning.td3)
 # ---------------------------------------------------------------------------------------------
 
 def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_dim: int = 8,
@@ -645,7 +645,7 @@ def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_d
     """Median seconds per :meth:`TD3.update` on random data (study preset otherwise)."""
     if threads is not None:
         torch.set_num_threads(threads)
-    torch.set_flush_denormal(True)      # as the trainer does (controllers/train.py)
+    torch.set_flush_denormal(True)      # as the trainer does (controllers/learning/train.py)
     agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(
         {"batch_size": batch_size, "hidden": hidden}))
     rng = np.random.default_rng(0)

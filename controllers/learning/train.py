@@ -2,7 +2,8 @@
 transitions at the agent rate, TD3 learns between chunks, the new actor goes back into the
 schedule's parameter array.
 
-One episode, read top to bottom (:meth:`Trainer.episode`):
+One episode (:meth:`Trainer.episode`): :meth:`~Trainer.start_episode` (step 1), then per chunk
+:meth:`~Trainer.collect` (steps 2 and 3) and :meth:`~Trainer.learn` (steps 4 and 5):
 
 1. draw the scenario's random parameters from the episode's seed (``seed + episode``: the
    neutral section moves from episode to episode), write them into the compiled schedule and
@@ -37,16 +38,24 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+import h5py
 import numpy as np
+import torch
+import yaml
+from torch import nn
+from tqdm import tqdm
 
 import blocksim
 from blocksim.errors import DiagramError, Location
 from blocksim.model import draw_scenario
-from blocksim.yamlio import key_loc, value_loc
+from blocksim.yamlio import key_loc, load_yaml_file, value_loc
 
-from .agent import agent_views
-from .policy import Policy, from_torch, pack
-from .replay import PrioritizedReplay, beta_schedule
+from controllers.runtime.agent import agent_views
+from controllers.runtime.policy import Policy, pack
+
+from .replay import PrioritizedReplay, beta_schedule, tree_update_batch
+from .td3 import TD3, TD3Config
+from .torch_policy import from_torch
 
 TRAINING_KEYS = ("agent", "scenario", "episodes", "preset", "config", "prioritized", "per", "chunk_agent_steps",
                  "reward_scale", "terminate", "terminal_reward", "init_linear",
@@ -88,11 +97,34 @@ class TrainingSpec:
         return dataclasses.asdict(self)
 
 
+@dataclass
+class EpisodeRun:
+    """One training episode's progress and tally, shared by :meth:`Trainer.collect` and
+    :meth:`Trainer.learn`."""
+
+    episode: int
+    seed: int
+    agent_steps: int = 0
+    terminated: bool = False
+    reward_sum: float = 0.0
+    err_abs_sum: float = 0.0          # sum of |obs[0]| (the voltage error) over the transitions
+    err_abs_max: float = 0.0
+    transitions: int = 0
+    updates: int = 0
+    losses: list[float] = field(default_factory=list)
+    q_means: list[float] = field(default_factory=list)
+    sim_s: float = 0.0                # wall seconds in the compiled loop
+    learn_s: float = 0.0              # wall seconds storing transitions and learning
+    last_row: np.ndarray | None = None        # the previous chunk's last recorded row
+    history: np.ndarray | None = None         # the rows an n-step window can still need (n_step > 1)
+    n_step_start: int = 0                     # the next n-step window's first row in ``history``
+    noise_state: np.ndarray | None = None     # the AR(1) exploration noise's state
+
+
 def training_spec(diagram: str) -> TrainingSpec:
     """Parse the ``training:`` section of the diagram file ``diagram``; DiagramError with
     file:line:col on bad input. (Read from the YAML itself: the agent block's policy file, which
     a full load needs, may not exist yet before the first training.)"""
-    from blocksim.yamlio import load_yaml_file
     data, _text = load_yaml_file(diagram)
     top = Location(diagram)
     sec = data.get("training") if isinstance(data, dict) else None
@@ -185,7 +217,6 @@ def training_spec(diagram: str) -> TrainingSpec:
 
 def _config_value(text: str) -> Any:
     """A ``--set key=value`` value: YAML scalar or list (``[64, 32]``, ``1e-3``, ``true``)."""
-    import yaml
     value = yaml.safe_load(text)
     if isinstance(value, str):        # YAML 1.1 reads 5e-4 (no dot) as a string
         try:
@@ -216,9 +247,6 @@ class Trainer:
                  init_linear: Sequence[Sequence[float]] | None = None) -> None:
         """``init_linear`` replaces the training section's warm-start gains (physical units, one
         row per action); it cannot be combined with ``from_scratch``."""
-        import torch
-        from .td3 import TD3, TD3Config
-
         # one thread: the networks are small (64-32), so more threads add overhead, and a fixed
         # thread count keeps a run bit-reproducible
         torch.set_num_threads(1)
@@ -323,8 +351,7 @@ class Trainer:
 
     def _write_policy(self) -> None:
         """The actor's weights into the block's parameter vector (the normalisation and scaling in
-        front of them, as :func:`controllers.policy.pack` lays them out, are written once)."""
-        import torch
+        front of them, as :func:`controllers.runtime.policy.pack` lays them out, are written once)."""
         with torch.no_grad():
             flat = torch.cat([p.detach().reshape(-1) for p in self.td3.actor.parameters()])
         self._p_policy[self._head:] = flat.double().numpy()
@@ -334,114 +361,136 @@ class Trainer:
         return self.seed + episode
 
     def episode(self, on_chunk: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-        """Run one training episode (see the module docstring); returns its curve row."""
-        spec, td3, sim, cfg = self.spec, self.td3, self.sim, self.cfg
-        ep = self.episode_index
-        ep_seed = self.episode_seed(ep)
-        if self.model.scenario:
-            drawn = draw_scenario(self.model.scenario["file"], ep_seed)
-            if drawn:
-                sim.set_params(drawn)
-        sim.reset(ep_seed)
-        self._z_count[0] = 0.0
+        """Run one training episode (see the module docstring): per chunk of agent steps
+        :meth:`collect` then :meth:`learn`. ``on_chunk(agent_steps, transitions_so_far)`` after
+        each chunk (a progress bar). Returns the episode's curve row."""
+        run = self.start_episode()
         t0 = time.perf_counter()
-        sim_s = learn_s = 0.0
-        prev = None
-        hist, n_start = None, 0          # the episode's rows and the next n-step start (n_step > 1)
-        unit = None                      # the AR(1) exploration noise's state (explore_correlation > 0)
-        reward_sum, err_abs, err_max, n_tr, n_up = 0.0, 0.0, 0.0, 0, 0
-        losses, qs = [], []
-        done_steps = 0
-        while done_steps < self.agent_steps_per_episode:
-            n = min(spec.chunk_agent_steps, self.agent_steps_per_episode - done_steps)
-            # exploration noise of this chunk: std decayed once per agent step
-            std = td3.explore_std
-            stds = np.empty(n)
-            for j in range(n):
-                stds[j] = std
-                std = max(std * (1.0 - cfg.explore_std_decay), cfg.explore_std_min)
-            xi = self.rng.standard_normal((n, self.act_dim))
-            if cfg.explore_correlation > 0.0:
-                xi, unit = ar1_noise(xi, cfg.explore_correlation, unit)
-            self._p_noise[:n] = stds[:, None] * xi
-            ts = time.perf_counter()
-            sim.advance(n * self.steps_per_hit)
-            sim_s += time.perf_counter() - ts
-            count = int(self._z_count[0])
-            rows = self._z_record[:count].copy()
-            self._z_count[0] = 0.0
-            done_steps += n
-            d, m = self.obs_dim, self.act_dim
-            terminated_at = None
-            if spec.terminate_index is not None:
-                bad = np.nonzero((rows[:, d + m + 1] > 0.5)
-                                 & (np.abs(rows[:, spec.terminate_index]) > spec.terminate_limit))[0]
-                if bad.size:
-                    terminated_at = int(bad[0])
-                    rows = rows[:terminated_at + 1]
-            seq = rows if prev is None else np.vstack([prev[None, :], rows])
-            prev = rows[-1].copy() if count else prev
-            ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
+        while run.agent_steps < self.agent_steps_per_episode:
+            n = min(self.spec.chunk_agent_steps, self.agent_steps_per_episode - run.agent_steps)
+            valid, terminated = self.collect(run, n)
             tl = time.perf_counter()
-            if ok.any():
-                rew = seq[1:][ok, d + m] * spec.reward_scale
-                if terminated_at is not None:
-                    rew[-1] += spec.terminal_reward
-                if cfg.n_step == 1:
-                    obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
-                    nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
-                    term = np.zeros(obs.shape[0])
-                    if terminated_at is not None:
-                        term[-1] = 1.0
-                    self.replay.add_batch(obs, seq[:-1][ok, d:d + m], rew, nxt, term)
-                reward_sum += float(rew.sum())
-                e = np.abs(seq[1:][ok, 0])
-                err_abs += float(e.sum())
-                err_max = max(err_max, float(e.max()))
-                n_tr += int(ok.sum())
-            if cfg.n_step > 1 and count:
-                hist = rows if hist is None else np.vstack([hist, rows])
-                (o_n, a_n, r_n, o2_n, t_n), n_start = n_step_transitions(
-                    hist, n_start, cfg.n_step, cfg.gamma, d, m, spec.reward_scale, terminated_at is not None,
-                    spec.terminal_reward)
-                if o_n.shape[0]:
-                    self.replay.add_batch((o_n - self.obs_mean) / self.obs_std, a_n, r_n,
-                                          (o2_n - self.obs_mean) / self.obs_std, t_n)
-                hist, n_start = hist[n_start:], 0          # the rows a later window can still need
-            if ok.any():
-                for _ in range(int(ok.sum()) * cfg.updates_per_step):
-                    if len(self.replay) < max(cfg.learning_starts, cfg.batch_size):
-                        break
-                    beta = beta_schedule(td3.critic_updates, spec.per_beta0, spec.per_beta_updates)
-                    idx, w, batch = self.replay.sample(cfg.batch_size, beta, self.rng)
-                    info = td3.update(batch, w if spec.prioritized else None)
-                    if spec.prioritized:
-                        self.replay.update_priorities(idx, info["td_abs"])
-                    losses.append(info["critic_loss"])
-                    qs.append(info["q_mean"])
-                    n_up += 1
-            for _ in range(n):
-                td3.step()
-            self._write_policy()
-            learn_s += time.perf_counter() - tl
+            self.learn(run, valid, n)
+            run.learn_s += time.perf_counter() - tl
             if on_chunk is not None:
-                on_chunk(n, n_tr)
-            if terminated_at is not None:
+                on_chunk(n, run.transitions)
+            if terminated:
                 if on_chunk is not None:
-                    on_chunk(self.agent_steps_per_episode - done_steps, n_tr)
+                    on_chunk(self.agent_steps_per_episode - run.agent_steps, run.transitions)
                 break
         wall = time.perf_counter() - t0
         self.episode_index += 1
-        row = {"episode": ep, "seed": ep_seed, "reward": reward_sum, "terminated": terminated_at is not None,
-               "sim_time_s": done_steps * self.agent_period_s,
-               "udc_abs_error_mean_v": err_abs / max(n_tr, 1), "udc_abs_error_max_v": err_max,
-               "transitions": n_tr, "updates": n_up,
-               "critic_loss": float(np.mean(losses)) if losses else math.nan,
-               "q_mean": float(np.mean(qs)) if qs else math.nan, "explore_std": td3.explore_std,
-               "wall_s": wall, "sim_s": sim_s, "learn_s": learn_s,
-               "steps_per_s": done_steps / wall}
+        row = {"episode": run.episode, "seed": run.seed, "reward": run.reward_sum, "terminated": run.terminated,
+               "sim_time_s": run.agent_steps * self.agent_period_s,
+               "udc_abs_error_mean_v": run.err_abs_sum / max(run.transitions, 1),
+               "udc_abs_error_max_v": run.err_abs_max,
+               "transitions": run.transitions, "updates": run.updates,
+               "critic_loss": float(np.mean(run.losses)) if run.losses else math.nan,
+               "q_mean": float(np.mean(run.q_means)) if run.q_means else math.nan,
+               "explore_std": self.td3.explore_std,
+               "wall_s": wall, "sim_s": run.sim_s, "learn_s": run.learn_s,
+               "steps_per_s": run.agent_steps / wall}
         self.curves.append(row)
         return row
+
+    def start_episode(self) -> EpisodeRun:
+        """Draw the episode's scenario parameters from its seed, write them into the compiled
+        schedule, reset it and empty the agent's record table; returns the episode's tally."""
+        run = EpisodeRun(episode=self.episode_index, seed=self.episode_seed(self.episode_index))
+        if self.model.scenario:
+            drawn = draw_scenario(self.model.scenario["file"], run.seed)
+            if drawn:
+                self.sim.set_params(drawn)
+        self.sim.reset(run.seed)
+        self._z_count[0] = 0.0
+        return run
+
+    def collect(self, run: EpisodeRun, n: int) -> tuple[int, bool]:
+        """One chunk of ``n`` agent steps in the compiled loop (SB3's ``collect_rollouts``): write
+        the chunk's exploration noise into the agent's noise table, advance the schedule, read the
+        rows it recorded, cut them at a termination, and store the transitions between valid hits
+        in the replay (normalised, at the maximum priority). Returns (the number of valid 1-step
+        transitions, which sets the number of updates; whether the episode terminated)."""
+        spec, td3, cfg = self.spec, self.td3, self.cfg
+        d, m = self.obs_dim, self.act_dim
+        # exploration noise of this chunk: std decayed once per agent step
+        std = td3.explore_std
+        stds = np.empty(n)
+        for j in range(n):
+            stds[j] = std
+            std = max(std * (1.0 - cfg.explore_std_decay), cfg.explore_std_min)
+        xi = self.rng.standard_normal((n, self.act_dim))
+        if cfg.explore_correlation > 0.0:
+            xi, run.noise_state = ar1_noise(xi, cfg.explore_correlation, run.noise_state)
+        self._p_noise[:n] = stds[:, None] * xi
+        ts = time.perf_counter()
+        self.sim.advance(n * self.steps_per_hit)
+        run.sim_s += time.perf_counter() - ts
+        count = int(self._z_count[0])
+        rows = self._z_record[:count].copy()
+        self._z_count[0] = 0.0
+        run.agent_steps += n
+        terminated_at = None
+        if spec.terminate_index is not None:
+            bad = np.nonzero((rows[:, d + m + 1] > 0.5)
+                             & (np.abs(rows[:, spec.terminate_index]) > spec.terminate_limit))[0]
+            if bad.size:
+                terminated_at = int(bad[0])
+                rows = rows[:terminated_at + 1]
+        run.terminated = terminated_at is not None
+        seq = rows if run.last_row is None else np.vstack([run.last_row[None, :], rows])
+        run.last_row = rows[-1].copy() if count else run.last_row
+        ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
+        ts = time.perf_counter()
+        if ok.any():
+            rew = seq[1:][ok, d + m] * spec.reward_scale
+            if run.terminated:
+                rew[-1] += spec.terminal_reward
+            if cfg.n_step == 1:
+                obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
+                nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
+                term = np.zeros(obs.shape[0])
+                if run.terminated:
+                    term[-1] = 1.0
+                self.replay.add_batch(obs, seq[:-1][ok, d:d + m], rew, nxt, term)
+            run.reward_sum += float(rew.sum())
+            e = np.abs(seq[1:][ok, 0])
+            run.err_abs_sum += float(e.sum())
+            run.err_abs_max = max(run.err_abs_max, float(e.max()))
+            run.transitions += int(ok.sum())
+        if cfg.n_step > 1 and count:
+            run.history = rows if run.history is None else np.vstack([run.history, rows])
+            (o_n, a_n, r_n, o2_n, t_n), run.n_step_start = n_step_transitions(
+                run.history, run.n_step_start, cfg.n_step, cfg.gamma, d, m, spec.reward_scale, run.terminated,
+                spec.terminal_reward)
+            if o_n.shape[0]:
+                self.replay.add_batch((o_n - self.obs_mean) / self.obs_std, a_n, r_n,
+                                      (o2_n - self.obs_mean) / self.obs_std, t_n)
+            # keep only the rows a later window can still need
+            run.history, run.n_step_start = run.history[run.n_step_start:], 0
+        run.learn_s += time.perf_counter() - ts
+        return int(ok.sum()), run.terminated
+
+    def learn(self, run: EpisodeRun, transitions: int, agent_steps: int) -> None:
+        """The gradient steps after a chunk (SB3's ``train``): ``updates_per_step`` TD3 updates per
+        new transition (none until the replay holds ``learning_starts`` and a batch), each on a
+        prioritized batch with new priorities from its TD errors; then ``agent_steps`` agent steps
+        (noise decay, target updates) and the new actor into the schedule."""
+        spec, td3, cfg = self.spec, self.td3, self.cfg
+        for _ in range(transitions * cfg.updates_per_step):
+            if len(self.replay) < max(cfg.learning_starts, cfg.batch_size):
+                break
+            beta = beta_schedule(td3.critic_updates, spec.per_beta0, spec.per_beta_updates)
+            idx, w, batch = self.replay.sample(cfg.batch_size, beta, self.rng)
+            info = td3.update(batch, w if spec.prioritized else None)
+            if spec.prioritized:
+                self.replay.update_priorities(idx, info["td_abs"])
+            run.losses.append(info["critic_loss"])
+            run.q_means.append(info["q_mean"])
+            run.updates += 1
+        for _ in range(agent_steps):
+            td3.step()
+        self._write_policy()
 
     # -- output ------------------------------------------------------------------------------
     def save_episode_outputs(self) -> None:
@@ -457,7 +506,6 @@ class Trainer:
     def save_checkpoint(self, path: str) -> None:
         """Everything needed to continue exactly: TD3 state, replay contents and priorities,
         the trainer's generator, the curves. Written with torch.save; read with weights_only=True."""
-        import torch
         r = self.replay
         n = r.size
         state = {
@@ -476,8 +524,6 @@ class Trainer:
 
     def load_checkpoint(self, path: str) -> None:
         """Continue from :meth:`save_checkpoint` output (same diagram, seed and configuration)."""
-        import torch
-        from .replay import tree_update_batch
         try:
             state = torch.load(path, weights_only=True)
         except Exception as exc:     # a corrupt or foreign file: say which
@@ -504,7 +550,6 @@ class Trainer:
     # -- the whole run ---------------------------------------------------------------------
     def train(self, progress: bool = True, log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
         """Episodes up to ``spec.episodes`` (continuing after a resumed checkpoint)."""
-        from tqdm import tqdm
         total = self.spec.episodes * self.agent_steps_per_episode
         bar = tqdm(total=total, initial=self.episode_index * self.agent_steps_per_episode, unit="step",
                    disable=not progress, dynamic_ncols=True, smoothing=0.05)
@@ -580,8 +625,6 @@ def embed_linear(actor, k_norm: np.ndarray, residual: float = 0.01) -> None:
     unit can still learn). Units 2j and 2j+1 of each hidden layer carry relu(±(K o)_j) and the
     output takes their difference: relu(x) − relu(−x) = x. Needs hidden widths ≥ 2 × actions.
     A linear actor (no hidden layer: Linear, Tanh) is set to W = K, b = 0 exactly."""
-    import torch
-    from torch import nn
     linears = [mod for mod in actor if isinstance(mod, nn.Linear)]
     m, d = k_norm.shape
     if any(lin.out_features < 2 * m for lin in linears[:-1]):
@@ -617,7 +660,6 @@ def write_curves(curves: list[dict[str, Any]], out_dir: str, attrs: dict[str, An
         w.writeheader()
         for row in curves:
             w.writerow({k: row[k] for k in CURVE_FIELDS})
-    import h5py
     tmp = os.path.join(out_dir, "training.h5.tmp")
     with h5py.File(tmp, "w") as f:
         for k in CURVE_FIELDS:
@@ -629,6 +671,10 @@ def write_curves(curves: list[dict[str, Any]], out_dir: str, attrs: dict[str, An
 
 
 def plot_curves(curves: list[dict[str, Any]], path: str, label: str | None = None) -> None:
+    """The training curves as a PNG at ``path``: episode reward and mean |e_udc| (log scale) per
+    episode; ``label`` names the reward line (for a legend the caller adds)."""
+    # matplotlib here, not at the top: importing the trainer (a notebook, a script) must not
+    # switch the process's plotting backend to Agg, and pyplot costs ~0.5 s of start-up
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -676,4 +722,4 @@ def _set_rng_state(rng: np.random.Generator, text: str) -> None:
     rng.bit_generator.state = json.loads(text)
 
 
-__all__ = ["Trainer", "TrainingSpec", "training_spec", "parse_config_overrides", "write_curves", "Location"]
+__all__ = ["EpisodeRun", "Trainer", "TrainingSpec", "training_spec", "parse_config_overrides", "write_curves", "Location"]

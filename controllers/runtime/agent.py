@@ -39,7 +39,7 @@ class DRLAgent(Block):
     Equations: at each hit k, with T the sample period, the observation is
     o(k) = [e(k), I(k), x(k)] with I(k+1) = clip(I(k) + T·e(k), −integral_limit, integral_limit),
     I(0) = 0; the normalised action is a(k) = tanh(MLP((o − mean)/std)) ∈ [−1, 1] (the policy
-    file's network and normalisation, ``controllers/policy.py``), and the output
+    file's network and normalisation, ``controllers/runtime/policy.py``), and the output
     offset + scale·a. ``mode`` (a number in the parameter array, so a trainer switches it
     without recompiling): ``policy`` as above; ``explore`` a ← clip(a + n(k), −1, 1) with n(k)
     the k-th row of the noise table the trainer writes before each chunk; ``external``
@@ -244,7 +244,7 @@ class Reward(Block):
     to ±error_clip (so that a lost link costs a bounded amount per step),
     r = −(Q1·ê² + Σ_j Q_j·ê_j²). Unified (``shaped: false``): Q1 = q_udc, Q_j = q_i. Shaped:
     Q1 = log_1.6229(x + 1) + 8, Q_j = (12 − Q1)/2 with x = min(|e_udc|/x_scale_v, 1.6229⁴ − 1)
-    (``controllers/reward.py``). The weights sum to 12 in both defaults.
+    (``controllers/runtime/reward.py``). The weights sum to 12 in both defaults.
     """
 
     type_name = "controllers.Reward"

@@ -1,4 +1,4 @@
-# dq-decoupled current control of one 4-quadrant converter (crh5-model.md §5.2):
+# dq-decoupled current control of one 4-quadrant converter (docs/crh5.md, "Control and its tuning"):
 #   i_alpha = i, i_beta from a SOGI at 50 Hz; (i_d, i_q) = Park(i_alpha, i_beta, theta_PLL)
 #   u_d* = e_d + w L i_q - PI_d(i_d* - i_d)        (= e_nd - U_dRL)
 #   u_q* = e_q - w L i_d - PI_q(i_q* - i_q)        (= e_nq - U_qRL), i_q* = 0

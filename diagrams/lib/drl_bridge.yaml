@@ -1,4 +1,4 @@
-# Measurement and modulation of one 4-quadrant converter under the DRL agent (the study's §III):
+# Measurement and modulation of one 4-quadrant converter under the DRL agent (docs/training.md):
 #   i_alpha = i, i_beta from a SOGI at 50 Hz; (i_d, i_q) = Park(i_alpha, i_beta, theta_PLL)
 #   u_d* = e_d - U_dRL        (the shared d-axis compensation)
 #   u_q* = U_qRL              (this converter's q-axis voltage)

@@ -1,4 +1,4 @@
-# DC-link voltage loop shared by the converters of one DC link (crh5-model.md §5.2, §5.3):
+# DC-link voltage loop shared by the converters of one DC link (docs/crh5.md, "Control and its tuning"):
 #   i_d* = PI_v(U_dc* - u_dc) + i_d,ff,  i_d,ff = 2 P_load / (N e_d)  (N converters share the load)
 #   limited to +-id_max_a; the PI holds (reset) while 'hold' is 1.
 blocksim: 1

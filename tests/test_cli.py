@@ -17,6 +17,8 @@ import h5py
 import numpy as np
 import pytest
 
+import cli
+
 ROOT = Path(__file__).resolve().parents[1]
 
 DEMO = """\
@@ -263,3 +265,21 @@ def test_scripts_report_a_bad_set_without_a_traceback(tmp_path, script, args, me
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_errors_at_turns_the_named_errors_into_one_line_and_an_exit_status(capsys):
+    """cli.errors_at and cli.run_guarded, the one path of a command's refusals: a named error
+    becomes ``WHERE: error: MESSAGE`` (a KeyError's message unquoted, a template applied) with the
+    given status; an error it does not name is not a user's mistake and propagates."""
+    def failing(exc: Exception, **kw):
+        def command() -> int:
+            with cli.errors_at("log.h5", KeyError, (OSError, "cannot read: {}"), **kw):
+                raise exc
+        return command
+
+    assert cli.run_guarded(failing(KeyError("signal 'x' is not in log.h5"))) == 2
+    assert capsys.readouterr().err == "log.h5: error: signal 'x' is not in log.h5\n"
+    assert cli.run_guarded(failing(OSError("bad signature"), exit_code=1)) == 1
+    assert capsys.readouterr().err == "log.h5: error: cannot read: bad signature\n"
+    with pytest.raises(ValueError, match="a bug"):
+        cli.run_guarded(failing(ValueError("a bug")))

@@ -24,8 +24,8 @@ import sys
 
 import blocksim
 from cli import run_guarded, set_overrides
-from controllers.agent import agent_views
-from controllers.policy import Policy, pack
+from controllers.runtime.agent import agent_views
+from controllers.runtime.policy import Policy, pack
 
 
 def episode_of(path: str) -> int:

@@ -34,7 +34,7 @@ def main() -> int:
     # torch (the learn extra) is imported when the probe runs, so that --help works without it
     import torch
 
-    from controllers.env import DiagramEnv
+    from controllers.learning.env import DiagramEnv
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_run_args(ap)

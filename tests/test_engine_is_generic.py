@@ -18,6 +18,7 @@ import pytest
 
 import blocksim
 from blocksim import registry
+from blocksim.expr import CONSTANTS, FUNCTIONS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -55,7 +56,13 @@ def offending(source: str, names: set[str], types: set[str]) -> list[tuple[int, 
     """The (line, literal) pairs of ``source`` that name a diagram block or a block type."""
     prefixes = tuple(f"{n}{sep}" for n in names for sep in "./")
     return [(line, text) for line, text in _literals(source)
-            if text in names or text in types or text.startswith(prefixes)]
+            if (text in names and text not in LANGUAGE) or text in types or text.startswith(prefixes)]
+
+
+LANGUAGE = frozenset(FUNCTIONS) | frozenset(CONSTANTS)
+"""The names of the parameter-expression language (``pi``, ``sin``, ...): the engine's own words,
+which a diagram may also give a block (``first_order_pi.yaml`` has a block ``pi``); a literal equal
+to one of them is not a block's name, but ``"pi.u"`` still is."""
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +74,12 @@ def test_the_names_are_collected(known):
     names, types = known
     assert {"dc", "seq", "xf", "motor", "motor/current"} <= names       # top-level blocks and a subsystem's block
     assert {"power.HBridge", "sources.Step", "discrete.PID"} <= types
+
+
+def test_the_check_finds_block_names_but_not_the_expression_language():
+    names, types = {"seq", "pi", "ctrl/pi"}, {"power.HBridge"}
+    source = 'A = "seq.udc_ref_v"\nB = "pi"\nC = "pi.u"\nD = "power.HBridge"\nE = "ctrl/pi"\nF = "sequence"\n'
+    assert [line for line, _text in offending(source, names, types)] == [1, 3, 4, 5]
 
 
 def test_no_engine_module_names_a_diagram_block_or_a_block_type(known):

@@ -113,7 +113,10 @@ values = st.one_of(
 
 
 def _block_names(d):
-    return list(d["blocks"]) if isinstance(d.get("blocks"), dict) else []
+    """The blocks whose entry is a mapping: an earlier mutation may have replaced ``blocks`` by any
+    value, a mapping of text to numbers included, and the mutations below index an entry."""
+    blocks = d.get("blocks")
+    return [name for name, spec in blocks.items() if isinstance(spec, dict)] if isinstance(blocks, dict) else []
 
 
 @st.composite

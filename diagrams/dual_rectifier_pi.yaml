@@ -2,7 +2,8 @@
 # 4-quadrant converters (unipolar SPWM at 250 Hz, carriers 90 degrees apart) on one 3600 V DC
 # link with the 100 Hz series filter, the train as the load, a SOGI-PLL, a neutral-section
 # sequencer, and classical dq-decoupled PI control (one shared voltage loop, one pair of
-# current loops per converter). Parameters: shared/crh5-model.md §2; scenario files in
+# current loops per converter). Parameters and their sources:
+# docs/crh5.md; scenario files in
 # scenarios/ set the track, speed, grid voltage and neutral sections (blocksim run --scenario NAME).
 blocksim: 1
 name: dual_rectifier_pi

@@ -1,7 +1,7 @@
 # One 4-quadrant converter of a CRH5 power unit: catenary, one traction winding, one H-bridge
 # (unipolar SPWM at 250 Hz) on a 3600 V DC link with the 100 Hz series filter, half of the
 # train's power unit load, a SOGI-PLL, a neutral-section sequencer and classical dq-decoupled
-# PI control (voltage loop and current loops). The dual version is dual_rectifier_pi.yaml. Parameters: shared/crh5-model.md §2; scenario files in
+# PI control (voltage loop and current loops). The dual version is dual_rectifier_pi.yaml. Parameters and their sources: docs/crh5.md; scenario files in
 # scenarios/ set the track, speed, grid voltage and neutral sections (blocksim run --scenario NAME).
 blocksim: 1
 name: single_rectifier_pi

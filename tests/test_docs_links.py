@@ -1,4 +1,4 @@
-"""The documentation's relative links resolve, and nothing in the docs, the README or the scripts
+"""The documentation's relative links resolve, and nothing in the docs, the README or the code
 points outside the repository (a ``shared/`` folder or a design file that only a working copy
 has)."""
 from __future__ import annotations
@@ -23,8 +23,12 @@ def markdown_files() -> list[Path]:
 
 
 def text_files() -> list[Path]:
-    """The files the outside-reference check reads: the Markdown files and the scripts."""
-    return [*markdown_files(), *sorted((ROOT / "scripts").rglob("*.py"))]
+    """The files the outside-reference check reads: the Markdown files, and the Python and YAML
+    files of the packages, the diagrams, the scripts and the benchmarks (this test file, which
+    names what it looks for, aside)."""
+    code = [path for folder in ("blocksim", "blocks", "controllers", "diagrams", "scripts", "benchmarks", "tests")
+            for pattern in ("*.py", "*.yaml") for path in sorted((ROOT / folder).rglob(pattern))]
+    return [*markdown_files(), ROOT / "cli.py", *(p for p in code if p != Path(__file__).resolve())]
 
 
 def relative_links(text: str) -> list[tuple[int, str]]:

@@ -68,8 +68,8 @@ Measured cost of one :meth:`TD3.update` (study preset, batch 512, hidden (64, 32
 act_dim 2, float32, CPU, torch 2.13 CPU build, 1 intra-op thread, IS weights given; median over
 300 updates, half of them with the actor update): 2.6 to 3.2 ms on the development machine's
 2-core container across repeated runs (2 threads: same). ``python -m controllers.learning.td3``
-reproduces the measurement. The issue quotes about 4.5 ms for plain eager PyTorch (not measured
-here on the same machine, so not a like-for-like comparison). Adam dominates (~25 %, the
+reproduces the measurement. (A figure of about 4.5 ms for plain eager PyTorch was given as the
+starting point; it was not measured here on the same machine, so it is no like-for-like comparison.) Adam dominates (~25 %, the
 per-tensor update of 18 tensors). ``fused=True`` Adam (the same update rule in one kernel per
 step) measured 2.60 against 2.97–3.33 ms side by side in one process, so it is used on CPU.
 """
@@ -100,7 +100,7 @@ class TD3Config:
     """Every TD3 hyperparameter. Defaults = the study's values (:meth:`study`).
 
     The study's values are those of the tool it used and match MathWorks' ``rlTD3Agent``
-    example one for one; the issue lists them and fixes their semantics. A diagram's
+    example one for one; docs/training.md lists them and fixes their semantics. A diagram's
     ``training:`` section and the CLI override fields through :meth:`with_overrides`.
     """
 
@@ -142,8 +142,8 @@ class TD3Config:
     """L2 factor, given to ``torch.optim.Adam(weight_decay=...)`` (L2 in the gradient, not
     AdamW) for actor and critics (study: MathWorks' L2RegularizationFactor 1e-3)."""
     decay_biases: bool = True
-    """Whether the L2 factor also applies to bias vectors (the issue applies Adam's weight
-    decay to all parameters; MathWorks' layers default to BiasL2Factor = 0, i.e. False)."""
+    """Whether the L2 factor also applies to bias vectors (by default Adam's weight
+    decay applies to all parameters; MathWorks' layers default to BiasL2Factor = 0, i.e. False)."""
     adam_betas: tuple[float, float] = (0.9, 0.999)
     """Adam's (beta1, beta2): torch's and MathWorks' defaults."""
     adam_eps: float = 1e-8
@@ -172,7 +172,7 @@ class TD3Config:
     smooth_std_decay: float = 1e-4
     """Smoothing std multiplied by (1 - this) at each agent step (study: 1e-4)."""
     smooth_std_min: float = 0.0
-    """Floor of the smoothing std (the issue gives none; 0 = no floor)."""
+    """Floor of the smoothing std (the study gives none; 0 = no floor)."""
     smooth_clip: float = 0.5
     """Smoothing noise clipped to [-smooth_clip, smooth_clip] (study: 0.5)."""
 

@@ -29,7 +29,7 @@ import numpy as np
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError
 from blocksim.registry import register
 
-from .helpers import port_offsets, sample_period
+from .helpers import copy_state, port_offsets, sample_period
 
 _TWO_PI = 2.0 * math.pi
 
@@ -73,12 +73,7 @@ class SOGI(Block):
         return np.array([float(self.values["k"]), float(self.values["omega_rad_s"]), sample_period(self)])
 
     # p = [k, ω, T]; z = [v'[n], qv'[n], v(k−1)[n]]; y = [alpha[n], beta[n]]
-    @staticmethod
-    def output(t, x, z, u, p, y):
-        n = y.size // 2
-        for i in range(n):
-            y[i] = z[i]
-            y[n + i] = z[n + i]
+    output = staticmethod(copy_state)      # y = [v', qv']: the leading 2n states
 
     @staticmethod
     def update(t, x, z, u, p, y):

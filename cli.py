@@ -8,10 +8,10 @@ reports a user's mistake by raising it (a DiagramError, a :class:`CommandError`,
 :func:`errors_at` an error type it names); :func:`run_guarded`, which runs every command, turns
 each into its one line on stderr and its exit status.
 
-The commands import the engine modules they use when they run, not at the top: numba (the
-compiler, the simulation) and matplotlib (the plots) take seconds to import, which ``blocksim
---help``, ``blocksim metrics`` or a mistyped option should not wait for; the trainer needs the
-optional torch.
+The commands import the engine modules they use when they run, not at the top: numba (loaded by
+any ``blocksim`` import, since the package imports every pipeline stage) and matplotlib take
+seconds to import, which ``blocksim --help`` or a mistyped option should not wait for; the trainer
+needs the optional torch.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ import numpy as np
 from blocksim.block import INHERITED, Block, In, Out, Param, ParamError, WidthError
 from blocksim.registry import register
 
-from blocks.helpers import sample_period as _period
+from blocks.helpers import sample_period
 
 from .policy import Policy, mlp_forward, pack, packed_length, work_length
 from .reward import shaped_weights
@@ -132,7 +132,7 @@ class DRLAgent(Block):
 
     def pack(self):
         sizes = np.asarray(self.policy.layer_sizes, dtype=float)
-        head = [_period(self), float(self.values["integral_limit"]), float(AGENT_MODES.index(self.values["mode"])),
+        head = [sample_period(self), float(self.values["integral_limit"]), float(AGENT_MODES.index(self.values["mode"])),
                 float(self.n_rec), float(self.values["n_extra"]), float(self.values["hold"] == "level"),
                 float(sizes.size)]
         return np.concatenate([head, sizes, np.zeros(self.n_act), np.zeros(self.n_rec * self.n_act),

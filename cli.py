@@ -234,17 +234,34 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stop-time", type=stop_time_value, help="simulated seconds (default: the solver's stop_time)")
     p.add_argument("--seed", type=seed_value, help="random seed (default: the diagram's seed, else 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--compile-profile", action="store_true",
+                   help="print where the time to the first step went (load, layout, code generation, numba)")
     add_set(p)
     p.set_defaults(func=cmd_run)
 
 
+def announce_compile(name: str) -> Callable[[str], None]:
+    """What a verb prints (stderr) before numba compiles a new schedule of diagram ``name``: why."""
+    def announce(reason: str) -> None:
+        print(f"{name}: compiling ({reason})", file=sys.stderr, flush=True)
+    return announce
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    t_load = time.perf_counter()
     model, overrides = _load(args.diagram, args.set, args.scenario, args.seed, args.allow_import)
     path = _log_path(model, args.out)
     _check_log_target(model, path, args.stop_time)
     t0 = time.perf_counter()
-    sim = model.compile(overrides)
+    sim = model.compile(overrides, on_compile=announce_compile(model.name))
     compile_s = time.perf_counter() - t0
+    if args.compile_profile:
+        info = sim.compile_info
+        stages = {"load": t0 - t_load, **info.seconds}
+        print(f"{model.name}: compile profile ({info.status}"
+              f"{': ' + info.reason if info.reason else ''}): " +
+              ", ".join(f"{k} {stages[k]:.2f} s" for k in ("load", "layout", "generate", "import", "compile")
+                        if k in stages) + f"; total {t0 - t_load + compile_s:.2f} s", file=sys.stderr)
     stop = args.stop_time if args.stop_time is not None else sim.stop_time
     from blocksim.errors import SimulationError
     try:

@@ -42,8 +42,8 @@ class Lookup1D(Block):
 
     type_name = "lookup.Lookup1D"
     params = {
-        "breakpoints": Param("vector", required=True, doc="input values, strictly increasing"),
-        "table": Param("vector", required=True, doc="output values, one per breakpoint"),
+        "breakpoints": Param("vector", required=True, table=True, doc="input values, strictly increasing"),
+        "table": Param("vector", required=True, table=True, doc="output values, one per breakpoint"),
         "method": Param("choice", "linear", choices=_METHODS, structural=True,
                         doc="'linear' interpolation, 'nearest' breakpoint or 'previous' breakpoint (flat)"),
         "extrapolation": Param("choice", "clip", choices=_EXTRAP, structural=True,
@@ -134,9 +134,9 @@ class Lookup2D(Block):
 
     type_name = "lookup.Lookup2D"
     params = {
-        "row_breakpoints": Param("vector", required=True, doc="breakpoints of u_row, strictly increasing"),
-        "col_breakpoints": Param("vector", required=True, doc="breakpoints of u_col, strictly increasing"),
-        "table": Param("matrix", required=True, doc="table values, one row per row breakpoint"),
+        "row_breakpoints": Param("vector", required=True, table=True, doc="breakpoints of u_row, strictly increasing"),
+        "col_breakpoints": Param("vector", required=True, table=True, doc="breakpoints of u_col, strictly increasing"),
+        "table": Param("matrix", required=True, table=True, doc="table values, one row per row breakpoint"),
     }
     inputs = {
         "u_row": In(doc="row input, looked up in ``row_breakpoints``"),

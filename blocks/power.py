@@ -369,14 +369,15 @@ class DCLink(Block):
     draws i_ch = u_dc/R_ch while u_dc > chopper_on_v (CRH5's CHF1/CHF2 dissipate braking energy
     in a rheostat; off with the default infinite threshold); with the filter
     L_2 di_f/dt = u_dc − u_C2 − R_2 i_f and C_2 du_C2/dt = i_f (resonance 1/(2π√(L_2 C_2)),
-    100.3 Hz with the defaults). ``filter: false`` removes the branch (one state instead of
-    three). Initial u_dc = u_C2 = ``udc0_v``, i_f = 0.
+    100.3 Hz with the defaults). ``filter: false`` disconnects the branch: i_f = 0 is held and
+    u_C2 follows u_dc, so switching it is a run-time change of one parameter, not a new
+    schedule. Initial u_dc = u_C2 = ``udc0_v``, i_f = 0.
     """
 
     type_name = "power.DCLink"
     params = {
         "cd_f": Param("float", 6e-3, unit="F", min=1e-12, doc="support capacitance"),
-        "filter": Param("bool", True, structural=True, doc="with the series LC (100 Hz) branch"),
+        "filter": Param("bool", True, doc="with the series LC (100 Hz) branch"),
         "l2_h": Param("float", 0.84e-3, unit="H", min=1e-12, doc="filter inductance"),
         "c2_f": Param("float", 3e-3, unit="F", min=1e-12, doc="filter capacitance"),
         "r2_ohm": Param("float", 0.05, unit="ohm", min=0.0, doc="filter resistance"),
@@ -393,21 +394,22 @@ class DCLink(Block):
 
     def __init__(self, name, values):
         super().__init__(name, values)
-        self.n_x = 3 if values["filter"] else 1
+        self.n_x = 3      # with the filter off its two states are held (the branch is disconnected)
 
     def initial_x(self, seed):
         u0 = float(self.values["udc0_v"])
-        return np.array([u0, 0.0, u0]) if self.n_x == 3 else np.array([u0])
+        return np.array([u0, 0.0, u0])
 
     def pack(self):
         v = self.values
-        return np.array([v["cd_f"], v["l2_h"], v["c2_f"], v["r2_ohm"], v["chopper_on_v"], v["chopper_r_ohm"]])
+        return np.array([v["cd_f"], v["l2_h"], v["c2_f"], v["r2_ohm"], v["chopper_on_v"], v["chopper_r_ohm"],
+                         1.0 if v["filter"] else 0.0])
 
-    # x = [udc, i_f, u_c2] (or [udc]); u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2, U_ch, R_ch]
+    # x = [udc, i_f, u_c2]; u = [i_in[n], i_load]; p = [C_d, L_2, C_2, R_2, U_ch, R_ch, filter]
     @staticmethod
     def output(t, x, z, u, p, y):
         y[_DC_UDC] = x[_DC_X_UDC]
-        if x.size == 3:
+        if p[_DC_FILTER] > 0.5:
             y[_DC_I_FILTER] = x[_DC_X_IF]
             y[_DC_U_C2] = x[_DC_X_UC2]
         else:
@@ -421,14 +423,16 @@ class DCLink(Block):
             s += u[k]
         if x[_DC_X_UDC] > p[_DC_CHOPPER_ON]:
             s -= x[_DC_X_UDC] / p[_DC_CHOPPER_R]
-        if x.size == 3:
+        if p[_DC_FILTER] > 0.5:
             dx[_DC_X_UDC] = (s - x[_DC_X_IF]) / p[_DC_CD]
             dx[_DC_X_IF] = (x[_DC_X_UDC] - x[_DC_X_UC2] - p[_DC_R2] * x[_DC_X_IF]) / p[_DC_L2]
             dx[_DC_X_UC2] = x[_DC_X_IF] / p[_DC_C2]
         else:
             dx[_DC_X_UDC] = s / p[_DC_CD]
+            dx[_DC_X_IF] = 0.0
+            dx[_DC_X_UC2] = dx[_DC_X_UDC]
 
 
-_DC_CD, _DC_L2, _DC_C2, _DC_R2, _DC_CHOPPER_ON, _DC_CHOPPER_R = range(6)
+_DC_CD, _DC_L2, _DC_C2, _DC_R2, _DC_CHOPPER_ON, _DC_CHOPPER_R, _DC_FILTER = range(7)
 _DC_X_UDC, _DC_X_IF, _DC_X_UC2 = range(3)
 _DC_UDC, _DC_I_FILTER, _DC_U_C2 = port_offsets(DCLink.outputs, "udc", "i_filter", "u_c2")

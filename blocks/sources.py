@@ -132,8 +132,8 @@ class PiecewiseLinear(Block):
     """
 
     type_name = "sources.PiecewiseLinear"
-    params = {"times": Param("vector", [0.0, 1.0], unit="s", doc="breakpoint times, non-decreasing"),
-              "values": Param("vector", [0.0, 1.0], doc="value at each breakpoint time")}
+    params = {"times": Param("vector", [0.0, 1.0], unit="s", table=True, doc="breakpoint times, non-decreasing"),
+              "values": Param("vector", [0.0, 1.0], table=True, doc="value at each breakpoint time")}
     outputs = {"y": Out(width=1, doc="the profile value at t")}
     sample_time = CONTINUOUS
 
@@ -158,30 +158,33 @@ class PiecewiseLinear(Block):
 
     def pack(self):
         self._check()
-        return np.concatenate([self.values["times"], self.values["values"]]).astype(float)
+        times = self.values["times"]
+        return np.concatenate([[float(times.size)], times, self.values["values"]]).astype(float)
 
+    # p = [n, times[n], values[n]] (then the table capacity's padding)
     @staticmethod
     def output(t, x, z, u, p, y):
-        n = p.size // 2
-        if t < p[0]:
-            y[0] = p[n]
+        n = int(p[0])
+        ov = 1 + n
+        if t < p[1]:
+            y[0] = p[ov]
             return
-        if t >= p[n - 1]:
-            y[0] = p[2 * n - 1]
+        if t >= p[n]:
+            y[0] = p[ov + n - 1]
             return
         # largest k with times[k] <= t (so k < n - 1 and times[k] <= t < times[k + 1])
         lo = 0
         hi = n - 1
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if p[mid] <= t:
+            if p[1 + mid] <= t:
                 lo = mid
             else:
                 hi = mid
-        t0 = p[lo]
-        t1 = p[lo + 1]
-        v0 = p[n + lo]
-        v1 = p[n + lo + 1]
+        t0 = p[1 + lo]
+        t1 = p[2 + lo]
+        v0 = p[ov + lo]
+        v1 = p[ov + lo + 1]
         y[0] = v0 + (v1 - v0) * (t - t0) / (t1 - t0)
 
 

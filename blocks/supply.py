@@ -43,14 +43,14 @@ class Catenary(Block):
 
     type_name = "supply.Catenary"
     params = {
-        "times_s": Param("vector", [0.0], unit="s", doc="times of the voltage profile (increasing)"),
-        "kv_rms": Param("vector", [27.5], unit="kV", min=0.0, doc="rms voltage at those times"),
+        "times_s": Param("vector", [0.0], unit="s", table=True, doc="times of the voltage profile (increasing)"),
+        "kv_rms": Param("vector", [27.5], unit="kV", min=0.0, table=True, doc="rms voltage at those times"),
         "interpolation": Param("choice", "step", choices=("step", "linear"), structural=True,
                                doc="'step' (held) or 'linear' between the profile points"),
         "f_hz": Param("float", 50.0, unit="Hz", min=0.0, doc="frequency"),
         "phase_rad": Param("float", 0.0, unit="rad", doc="phase at t = 0 (of a cosine)"),
-        "dead_start_s": Param("vector", [], unit="s", doc="start of each neutral section"),
-        "dead_end_s": Param("vector", [], unit="s", doc="end of each neutral section"),
+        "dead_start_s": Param("vector", [], unit="s", table=True, doc="start of each neutral section"),
+        "dead_end_s": Param("vector", [], unit="s", table=True, doc="end of each neutral section"),
     }
     outputs = {
         "u": Out(width=1, unit="V", doc="instantaneous voltage"),
@@ -125,8 +125,8 @@ class NeutralSectionSequencer(Block):
 
     type_name = "supply.NeutralSectionSequencer"
     params = {
-        "dead_start_s": Param("vector", [], unit="s", doc="start of each neutral section"),
-        "dead_end_s": Param("vector", [], unit="s", doc="end of each neutral section"),
+        "dead_start_s": Param("vector", [], unit="s", table=True, doc="start of each neutral section"),
+        "dead_end_s": Param("vector", [], unit="s", table=True, doc="end of each neutral section"),
         "udc_ref_v": Param("float", 3600.0, unit="V", doc="DC-link voltage reference"),
         "ramp_down_s": Param("float", 0.5, unit="s", min=0.0, doc="load ramp-down before opening"),
         "open_lead_s": Param("float", 0.1, unit="s", min=0.0, doc="breaker opens this long before the section"),

@@ -5,7 +5,8 @@ generation). This is the last stage: it imports every other one, and none import
 from __future__ import annotations
 
 import os
-from typing import Any, Iterable
+import time
+from typing import Any, Callable, Iterable
 
 from . import metrics_spec
 from .codegen import build_schedule
@@ -31,18 +32,34 @@ class Model(Diagram):
         ``compile`` does). Returns path -> coerced values."""
         return evaluate_blocks(self, overrides)
 
-    def compile(self, overrides: dict[str, Any] | None = None, cache_dir: str | None = None) -> Simulation:
-        """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk)."""
-        return compile_model(self, overrides or {}, cache_dir=cache_dir)
+    def compile(self, overrides: dict[str, Any] | None = None, cache_dir: str | None = None,
+                on_compile: Callable[[str], None] | None = None) -> Simulation:
+        """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk;
+        one schedule per diagram structure, whatever the parameter values and scenario).
+        ``on_compile(reason)`` is called before a schedule no cache holds is compiled."""
+        return compile_model(self, overrides or {}, cache_dir=cache_dir, on_compile=on_compile)
 
 
-def compile_model(model: Diagram, overrides: dict[str, Any], cache_dir: str | None = None) -> Simulation:
+def compile_model(model: Diagram, overrides: dict[str, Any], cache_dir: str | None = None,
+                  on_compile: Callable[[str], None] | None = None) -> Simulation:
     """Build the layout, generate and compile the schedule, return a Simulation (``overrides`` on
-    top of those given to ``load()``; ``cache_dir``: where compiled schedules are kept)."""
+    top of those given to ``load()``; ``cache_dir``: where compiled schedules are kept;
+    ``on_compile(reason)``: called before numba compiles a schedule no cache holds, with why,
+    :func:`blocksim.structure.reason`). The Simulation's ``compile_info``
+    (:class:`~blocksim.codegen.CompileInfo`) says whether it was compiled and how long each stage took."""
     overrides = {**model.overrides, **overrides}      # those given to load() first
+    t0 = time.perf_counter()
     layout = build_layout(model, overrides)
-    module, source, digest = build_schedule(layout, cache_dir)
-    return Simulation(layout, module, source, digest, overrides)
+    t1 = time.perf_counter()
+    module, source, digest, info = build_schedule(layout, cache_dir, on_compile)
+    t2 = time.perf_counter()
+    sim = Simulation(layout, module, source, digest, overrides)
+    info.seconds["layout"] = t1 - t0
+    # numba compiles the step loop (or loads it from its cache) at the Simulation's first call
+    info.seconds["compile" if info.status == "compiled" else "import"] = \
+        info.seconds.get("compile" if info.status == "compiled" else "import", 0.0) + time.perf_counter() - t2
+    sim.compile_info = info
+    return sim
 
 
 def load_model(path: str, overrides: dict[str, Any] | None = None, scenario: str | None = None,

@@ -22,6 +22,12 @@ Kernels are plain Python functions written in the numba subset, given as static 
 
 All arrays are 1-D float64. Parameters arrive packed (see :meth:`Block.pack`) so that a
 parameter change rewrites numbers in an array and never recompiles.
+
+A block with *table* parameters (``Param(..., table=True)``: profiles, section lists, lookup
+data, whose length is data) gets more room in the parameter memory than it packs today
+(:func:`parameter_capacity`), filled with NaN after the packed numbers, so that a table of
+another length runs on the same compiled schedule. Its kernels therefore read every length
+from the packed numbers (pack it as a header), never from ``p.size``.
 """
 from __future__ import annotations
 
@@ -59,8 +65,11 @@ class Param:
     kind: ``float``, ``int``, ``bool``, ``vector`` (1-D floats, a scalar is taken as length 1),
     ``matrix`` (2-D floats), ``str``, ``choice`` (one of ``choices``) or ``path`` (a file name,
     relative to the diagram file that gives it).
-    ``structural`` parameters shape the compiled code (port counts, widths, table sizes);
-    every other numeric parameter can be changed after compilation.
+    ``structural`` parameters shape the compiled code (port counts, widths, kernel branches);
+    every other numeric parameter can be changed after compilation. ``table`` marks a vector or
+    matrix whose *length* is data too (a profile's breakpoints, a list of sections): changing
+    it recompiles only when the block's packed parameters outgrow their capacity
+    (:func:`parameter_capacity`).
     """
 
     kind: str = "float"
@@ -72,6 +81,11 @@ class Param:
     choices: tuple = ()
     structural: bool = False
     required: bool = False
+    table: bool = False
+
+    def __post_init__(self) -> None:
+        if self.table and (self.kind not in ("vector", "matrix") or self.structural):
+            raise TypeError("a table parameter is a non-structural vector or matrix")
 
     def coerce(self, name: str, value: Any) -> Any:
         """Check and convert a user value; raises ParamError with a message naming ``name``."""
@@ -288,6 +302,33 @@ class Block:
     def summary(cls) -> str:
         doc = (cls.__doc__ or "").strip()
         return doc.splitlines()[0] if doc else ""
+
+
+#: The least room, in numbers, that a block with table parameters gets in the parameter memory.
+MIN_TABLE_CAPACITY = 64
+
+
+def has_tables(cls: type[Block]) -> bool:
+    """Whether the block type declares a table parameter (``Param(..., table=True)``)."""
+    return any(spec.table for spec in cls.params.values())
+
+
+def parameter_capacity(cls: type[Block], n_packed: int) -> int:
+    """The room a block of type ``cls`` that packs ``n_packed`` numbers gets in the parameter
+    memory: exactly ``n_packed`` without table parameters; with them the next power of two, at
+    least :data:`MIN_TABLE_CAPACITY`, so that tables of other lengths (another scenario's
+    profile) fit the same compiled schedule and only a table that outgrows it recompiles."""
+    if not has_tables(cls):
+        return n_packed
+    return max(MIN_TABLE_CAPACITY, 1 << max(n_packed - 1, 0).bit_length())
+
+
+def pad_parameters(packed: np.ndarray, capacity: int) -> np.ndarray:
+    """``packed`` followed by NaN up to ``capacity`` numbers (a kernel that reads past its
+    tables then computes NaN, which the run reports, instead of stale numbers)."""
+    if packed.size > capacity:
+        raise ValueError(f"{packed.size} numbers do not fit a capacity of {capacity}")
+    return np.concatenate([packed, np.full(capacity - packed.size, np.nan)])
 
 
 def coerce_values(cls: type[Block], given: dict[str, Any]) -> dict[str, Any]:

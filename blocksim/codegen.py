@@ -19,10 +19,14 @@ import shutil
 import stat
 import sys
 import tempfile
+import time
+from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Callable
 
 import numba
 
+from . import structure
 from .errors import PathError
 from .inliner import NotInlinable, instantiate, parse_kernel, partial_eval
 from .layout import Layout, Node
@@ -716,23 +720,128 @@ def _kernel_files_digest(modules: set[str]) -> str:
     return h.hexdigest()
 
 
-def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[ModuleType, str, str]:
-    """Generate, write and import the schedule module; returns (module, source, digest)."""
-    gen = _Gen(layout)
-    source = gen.source()
+@dataclass
+class CompileInfo:
+    """How a schedule came to be: ``status`` is ``"compiled"`` (numba compiled it in this
+    process, ``reason`` says why: :func:`blocksim.structure.reason`), ``"cache"`` (loaded from
+    numba's on-disk cache) or ``"process"`` (already loaded in this process); ``seconds``: the
+    time of each stage (``layout``, ``generate``, ``import``, ``compile``), as far as known."""
+
+    digest: str
+    status: str
+    reason: str = ""
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+_KERNEL_NAMES = ("output", "update", "derivative", "project")
+_GENERATOR_FILES = ("codegen.py", "inliner.py", "nbutil.py", "layout.py", "version.py")
+
+
+def _kernel_modules(layout: Layout) -> set[str]:
+    """Every module whose code the schedule may call or paste: each block class's own module and
+    the modules its kernels are defined in (a base class's)."""
+    out = set()
+    for node in layout.nodes:
+        out.add(node.cls.__module__)
+        for which in _KERNEL_NAMES:
+            fn = getattr(node.cls, which, None)
+            if fn is not None:
+                out.add(getattr(fn, "__module__", None) or node.cls.__module__)
+    return out
+
+
+def _source_key(layout: Layout, kernels: str, settings: str) -> str:
+    """A hash of everything the generated source depends on, without generating it: the generator's
+    own files, the settings, and each placed block's class, rate, slices, wiring and (for a block
+    whose parameters are all structural, pasted as constants) its packed numbers."""
+    h = hashlib.sha256()
+    here = os.path.dirname(os.path.abspath(__file__))
+    for name in _GENERATOR_FILES:
+        with open(os.path.join(here, name), "rb") as fh:
+            h.update(fh.read())
+    h.update(f"{kernels} {settings} {SCALARIZE} {layout.model.name!r} {layout.method} {layout.n_sig} {layout.n_x} "
+             f"{layout.n_z} {layout.n_p} {layout.n_ub}".encode())
+    for n in layout.nodes:
+        r = n.rate
+        structural = sorted((k, repr(getattr(n.block.values[k], "tolist", lambda: n.block.values[k])()))
+                            for k, spec in n.cls.params.items() if spec.structural)
+        h.update(repr((n.path, n.cls.__module__, n.cls.__qualname__, r.kind, r.period_ticks, r.offset_ticks,
+                       n.in_ports and list(n.in_ports), n.out_ports, n.out_slices, n.y_slice, n.x_slice, n.z_slice,
+                       n.p_slice, n.u_sources, n.u_slice, n.ub_slice, n.external, n.block.n_x, n.block.n_z,
+                       n.block.out_widths, n.drivers, structural,
+                       n._packed.tolist() if all(spec.structural for spec in n.cls.params.values()) else None)
+                      ).encode())
+    h.update(repr([(s.name, s.label, s.sig) for s in layout.log_signals]).encode())
+    return h.hexdigest()[:24]
+
+
+def _schedule_digest(source: str, kernels: str, settings: str) -> str:
     h = hashlib.sha256()
     h.update(source.encode())
-    modules = {m for m, _, _ in gen.kernels.values()} | {m for m, _, _ in gen.sources} | \
-        {m for m, _ in gen.imports}
-    h.update(_kernel_files_digest(modules).encode())
-    h.update(f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
-             f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES} unswitch {raise_unswitch_threshold()} "
-             f"noalias {NOALIAS}".encode())
-    digest = h.hexdigest()[:20]
+    h.update(kernels.encode())
+    h.update(settings.encode())
+    return h.hexdigest()[:20]
+
+
+def _indexed_source(root: str, key: str, kernels: str, settings: str) -> tuple[str, str] | None:
+    """(digest, source) of the schedule generated before for source key ``key``, when the cache
+    holds it intact (its text hashes to the digest the index names); None otherwise."""
+    try:
+        with open(os.path.join(root, f"source-{key}.txt"), encoding="ascii") as fh:
+            digest = fh.read(64).strip()
+        if not re.fullmatch(r"[0-9a-f]{20}", digest):
+            return None
+        path = os.path.join(root, f"blocksim_schedule_{digest}.py")
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None
+        with open(path, encoding="utf-8") as fh:
+            source = fh.read()
+    except (OSError, ValueError):
+        return None
+    return (digest, source) if _schedule_digest(source, kernels, settings) == digest else None
+
+
+def _index_source(root: str, key: str, digest: str) -> None:
+    """Record that source key ``key`` generates schedule ``digest`` (best effort: a cache that
+    cannot hold it generates the source again next time)."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".source.", suffix=".tmp", dir=root)
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(digest + "\n")
+        os.replace(tmp, os.path.join(root, f"source-{key}.txt"))
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+
+
+def build_schedule(layout: Layout, cache_dir: str | None = None,
+                   on_compile: Callable[[str], None] | None = None) -> tuple[ModuleType, str, str, CompileInfo]:
+    """Generate, write and import the schedule module; returns (module, source, digest, info).
+    ``on_compile(reason)`` is called before numba compiles a schedule that no cache holds (a
+    large one's segments here, the step loop when the Simulation first calls it). A layout whose
+    source key (:func:`_source_key`) the cache has seen reuses that source, verified against its
+    digest, instead of generating it again."""
+    t0 = time.perf_counter()
+    kernels = _kernel_files_digest(_kernel_modules(layout))
+    settings = (f"numba {numba.__version__} python {sys.version} inline {inline_mode()} "
+                f"segments {SEGMENT_THRESHOLD} {SEGMENT_LINES} unswitch {raise_unswitch_threshold()} noalias {NOALIAS}")
+    engine = f"kernels {kernels[:20]}, {settings}"
+    key = _source_key(layout, kernels, settings)
     root = cache_root(cache_dir)
+    hit = _indexed_source(root, key, kernels, settings)
+    if hit is not None:
+        digest, source = hit
+    else:
+        source = _Gen(layout).source()
+        digest = _schedule_digest(source, kernels, settings)
+    info = CompileInfo(digest, "process", seconds={"generate": time.perf_counter() - t0})
     mod_name = f"blocksim_schedule_{digest}"
     if mod_name in sys.modules:
-        return sys.modules[mod_name], source, digest
+        return sys.modules[mod_name], source, digest, info
+    t1 = time.perf_counter()
     try:
         path = _cached_source(root, mod_name, source)
     except OSError as exc:          # the folder went bad since it was checked: a temporary one
@@ -754,8 +863,24 @@ def build_schedule(layout: Layout, cache_dir: str | None = None) -> tuple[Module
         del sys.modules[mod_name]
         raise
     guard_module(module)
-    _precompile_segments(module, path, mod_name, source)
-    return module, source, digest
+    info.seconds["import"] = time.perf_counter() - t1
+    segments = [m.group(1) for m in _SEGMENT_DEF.finditer(source)]
+    now = structure.describe(layout, engine)
+    known = structure.known_structures(root, layout.model.file)
+    if _in_numba_cache(module, ["chunk", *segments]):
+        info.status = "cache"
+    else:
+        info.status, info.reason = "compiled", structure.reason(known, now)
+        if on_compile is not None:
+            on_compile(info.reason)
+        t2 = time.perf_counter()
+        _precompile_segments(module, path, mod_name, source)
+        info.seconds["compile"] = time.perf_counter() - t2
+    if not known or known[0] != now:
+        structure.remember(root, layout.model.file, digest, now)
+    if hit is None:
+        _index_source(root, key, digest)
+    return module, source, digest, info
 
 
 def _cached_source(root: str, mod_name: str, source: str) -> str:

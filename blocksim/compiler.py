@@ -12,7 +12,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from .block import CONSTANT, CONTINUOUS, INHERITED, ParamError, Rate, WidthError
+from .block import CONSTANT, CONTINUOUS, INHERITED, ParamError, Rate, WidthError, pad_parameters, parameter_capacity
 from .errors import DiagramError, Location
 from .layout import Layout, LogSignal, Node, describe_ports, resolve_signal
 from .params import ScopeEvaluator, evaluate_blocks, resolve
@@ -373,9 +373,10 @@ def _lay_out(model: Diagram, order: list[Node], graph: nx.DiGraph, dt: float,
             node.block.initial_z(0)
         except (ParamError, WidthError) as exc:
             raise DiagramError(f"block '{node.path}' ({node.cls.type_name}): {exc}", _param_loc(node, exc)) from None
-        node.p_slice = (p, p + packed.size)
-        node._packed = packed  # type: ignore[attr-defined]
-        p += packed.size
+        capacity = parameter_capacity(node.cls, packed.size)
+        node.p_slice = (p, p + capacity)
+        node._packed = pad_parameters(packed, capacity)  # type: ignore[attr-defined]
+        p += capacity
     by_path = {n.path: n for n in order}
     for node in order:
         node.u_sources = [by_path[node.drivers[pn][0]].out_slices[node.drivers[pn][1]] for pn in node.in_ports]

@@ -23,6 +23,10 @@ FUNCTIONS: dict[str, Any] = {
     "hypot": math.hypot, "radians": math.radians, "degrees": math.degrees,
 }
 CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e, "inf": math.inf}
+#: The boolean spellings of YAML 1.1 (PyYAML's, so ``--set filter_on=off`` means what
+#: ``filter_on: off`` means in the file); Python's ``True``/``False`` are literals anyway.
+BOOLEAN_WORDS: dict[str, bool] = {spelling: value for words, value in (("true yes on", True), ("false no off", False))
+                                  for word in words.split() for spelling in (word, word.capitalize(), word.upper())}
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow, ast.Mod: operator.mod, ast.FloorDiv: operator.floordiv}
@@ -87,6 +91,8 @@ def evaluate(text: str, names: Mapping[str, Any]) -> Any:
                 return names[node.id]
             if node.id in CONSTANTS:
                 return CONSTANTS[node.id]
+            if node.id in BOOLEAN_WORDS:
+                return BOOLEAN_WORDS[node.id]
             if node.id.startswith("__") or node.id in FUNCTIONS:
                 raise ExpressionError(f"name {quote(node.id)} is not allowed here")
             close = difflib.get_close_matches(node.id, [str(n) for n in names] + list(CONSTANTS), n=3) \

@@ -12,6 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .block import has_tables, pad_parameters
 from .errors import DiagramError, SimulationError
 from .h5log import H5Log
 from .layout import Layout, Node, resolve_signal
@@ -119,6 +120,8 @@ class Simulation:
         self.source = source
         self.digest = digest
         self.overrides: dict[str, Any] = dict(overrides)
+        #: how the schedule came to be (blocksim.codegen.CompileInfo), set by the compiler
+        self.compile_info: Any = None
         self.dt = layout.dt
         self.stop_time = float(self.model.solver["stop_time"])
         self._by_path = {n.path: n for n in layout.nodes}
@@ -266,11 +269,13 @@ class Simulation:
                 if not same_shape:
                     raise SimulationError(f"block '{node.path}': the new value changes its states or direct "
                                           "feedthrough, which shape the compiled schedule; recompile to change it")
-                if packed.size != node.p_slice[1] - node.p_slice[0]:
-                    raise SimulationError(f"block '{node.path}': the new value changes the parameter layout "
-                                          f"({packed.size} numbers instead of {node.p_slice[1] - node.p_slice[0]}); "
-                                          "recompile to change it")
-                p[slice(*node.p_slice)] = packed
+                room = node.p_slice[1] - node.p_slice[0]
+                if packed.size > room or (packed.size != room and not has_tables(node.cls)):
+                    what = (f"its tables need {packed.size} numbers, more than the {room} compiled for them"
+                            if has_tables(node.cls) else
+                            f"the new value changes the parameter layout ({packed.size} numbers instead of {room})")
+                    raise SimulationError(f"block '{node.path}': {what}; recompile to change it")
+                p[slice(*node.p_slice)] = pad_parameters(packed, room)
                 changed.append((node, new))
         return p, changed
 

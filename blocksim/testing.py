@@ -7,7 +7,7 @@ import numba
 import numpy as np
 
 from . import registry
-from .block import Block, coerce_values
+from .block import Block, coerce_values, pad_parameters, parameter_capacity
 
 
 class BlockHarness:
@@ -27,7 +27,8 @@ class BlockHarness:
         self.block.in_widths = widths
         self.block.out_widths = {k: (1 if v is None else v) for k, v in out_widths.items()}
         self.block.period_s = period_s
-        self.p = np.asarray(self.block.pack(), dtype=float)
+        packed = np.asarray(self.block.pack(), dtype=float).ravel()
+        self.p = pad_parameters(packed, parameter_capacity(cls, packed.size))   # as the schedule lays it out
         self.x = np.asarray(self.block.initial_x(seed), dtype=float).copy()
         self.z = np.asarray(self.block.initial_z(seed), dtype=float).copy()
         self.n_y = sum(self.block.out_widths.values())

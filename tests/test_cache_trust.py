@@ -216,7 +216,9 @@ def test_the_command_line_warns_in_one_line_and_removes_the_temporary_cache(tmp_
                           "--no-progress"], cwd=tmp_path, env=_env(path), capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr
-    (line,) = out.stderr.splitlines()
+    # besides the warning, the one line that says why it compiles: a fresh (temporary) cache
+    (line, compiling) = out.stderr.splitlines()
+    assert compiling.endswith(": compiling (first compile of this diagram with this cache)"), compiling
     match = re.fullmatch(rf"{re.escape(str(path))}: warning: cannot use the compile cache folder \(not a folder\): "
                          r"compiling in (\S+), removed at exit \(set BLOCKSIM_CACHE_DIR to a writable folder of "
                          r"your own\)", line)

@@ -1,6 +1,7 @@
 #!/usr/bin/env python
-"""Benchmark: compile time of generated chains (10 to 1000 blocks) and the wall time of the
-``blocksim run`` command, cold and warm.
+"""Benchmark: compile time of generated chains (10 to 1000 blocks), of the dual-rectifier PI
+diagram, the wall time of the ``blocksim run`` command cold and warm, and a scenario switch on a
+warm cache (the command's time to its first step), with the goals of issue 21.
 
 Every measurement is a fresh Python process. Cold: empty BLOCKSIM_CACHE_DIR and NUMBA_CACHE_DIR
 (new temporary folders), so nothing is reused. Warm: a second fresh process with the same
@@ -14,8 +15,15 @@ The chains (benchmarks/diagrams/compile_chainN.yaml, regenerated) are a sources.
 followed by N-1 blocks cycling math.Gain, math.Sum (chain input minus the source),
 discrete.UnitDelay and discrete.TransferFunction 0.2/(z - 0.8).
 
+The dual rectifier (diagrams/dual_rectifier_pi.yaml) is measured as the chains are, cold then
+warm. The scenario switch: on the caches its warm run filled (the diagram alone), ``blocksim run
+diagrams/dual_rectifier_pi.yaml --scenario S --stop-time 0 --compile-profile`` for several
+scenarios S, each a fresh process; the process wall time (an upper bound of "command to first
+step": it also writes an empty log and exits) and the profile's own total (load, layout,
+generate, import) are printed.
+
 Run: ``.venv/bin/python benchmarks/bench_compile.py [--sizes 10 30 50 100 1000] [--timeout 60]
-[--inline never] [--recursion-limit 20000]``.
+[--inline never] [--recursion-limit 20000] [--no-crh5]``.
 """
 from __future__ import annotations
 
@@ -37,6 +45,10 @@ from _bench import REPO, machine_line  # noqa: E402
 
 DIAGRAMS = os.path.join(HERE, "diagrams")
 SMALL = os.path.join(DIAGRAMS, "pi_loop.yaml")
+CRH5 = os.path.join(REPO, "diagrams", "dual_rectifier_pi.yaml")
+SWITCH_SCENARIOS = ("ns_flat", "grade_change", "power_table", "grid_voltage", "all_situation")
+#: The goals of issue 21 (seconds, idle 2-core machine).
+GOAL_COLD_10, GOAL_COLD_CRH5, GOAL_SWITCH = 3.0, 10.0, 1.0
 
 
 def chain_yaml(n: int) -> str:
@@ -154,6 +166,49 @@ def cli_run(cache: str, out_h5: str, args) -> tuple[float, int, str]:
     return time.perf_counter() - t0, p.returncode, (p.stdout.strip().splitlines() or [""])[0]
 
 
+def cli_switch(cache: str, out_h5: str, scenario: str, args) -> tuple[float, float | None, str]:
+    """One fresh ``blocksim run CRH5 --scenario NAME --stop-time 0 --compile-profile`` process on
+    the warm caches: (process wall time, the profile's total to the first step, its line)."""
+    exe = os.path.join(os.path.dirname(sys.executable), "blocksim")
+    cmd = [exe] if os.path.exists(exe) else [sys.executable, os.path.join(REPO, "cli.py")]
+    cmd += ["run", CRH5, "--scenario", scenario, "--stop-time", "0", "--out", out_h5, "--no-progress",
+            "--compile-profile"]
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, env=_env(cache, args.inline), cwd=REPO, capture_output=True, text=True,
+                       timeout=args.timeout, preexec_fn=_limit(args.mem_gb))
+    wall = time.perf_counter() - t0
+    profile = next((x for x in p.stderr.splitlines() if "compile profile" in x), f"exit {p.returncode}")
+    total = None
+    if "; total " in profile:
+        total = float(profile.rsplit("; total ", 1)[1].split()[0])
+    return wall, total, profile
+
+
+def report_goals(rows, crh5) -> None:
+    """The measured times against the goals of issue 21, as met or MISSED."""
+    cold, _warm, switches = crh5
+    print()
+    print("goals (issue 21; each a fresh process on this machine):")
+    ten = next((c for n, c, _ in rows if n == 10), None)
+    for label, res, goal in (("cold compile, 10-block chain", ten, GOAL_COLD_10),
+                             (f"cold compile, {os.path.relpath(CRH5, REPO)}", cold, GOAL_COLD_CRH5)):
+        if res is None or not res.get("ok"):
+            print(f"  {label}: not measured")
+            continue
+        t = res["compile_s"]
+        print(f"  {label}: {t:.2f} s (model.compile(); the whole process {res['process_s']:.2f} s), goal <= "
+              f"{goal:g} s: {'met' if t <= goal else 'MISSED'}")
+    if switches:
+        walls = [w for _, w, _, _ in switches]
+        totals = [t for _, _, t, _ in switches if t is not None]
+        for name, w, t, line in switches:
+            print(f"  scenario switch to {name}: process {w:.2f} s; {line.split(': ', 1)[-1]}")
+        best, worst = min(walls), max(walls)
+        print(f"  scenario switch on a warm cache, command to first step: process wall {best:.2f}-{worst:.2f} s "
+              f"(an upper bound), in-process {min(totals):.2f}-{max(totals):.2f} s; goal <= {GOAL_SWITCH:g} s: "
+              f"{'met' if worst <= GOAL_SWITCH else 'MISSED'} (judged on the process wall time)")
+
+
 def _s(res: dict, key: str) -> str:
     v = res.get(key)
     return f"{v:8.2f}" if isinstance(v, (int, float)) else f"{'-':>8}"
@@ -172,6 +227,8 @@ def main() -> int:
     ap.add_argument("--recursion-limit", type=int, default=None,
                     help="sys.setrecursionlimit in the measured processes (default: Python's)")
     ap.add_argument("--cli-reps", type=int, default=3, help="warm `blocksim run` repetitions (default 3)")
+    ap.add_argument("--no-crh5", dest="crh5", action="store_false",
+                    help="skip the dual rectifier and the scenario switch")
     args = ap.parse_args()
     if args.worker:
         return worker(args.worker, args.recursion_limit)
@@ -230,6 +287,24 @@ def main() -> int:
         if failed:
             print(f"  sizes that did not compile within the limits: {', '.join(map(str, failed))}")
 
+        # -- the dual rectifier, and a scenario switch on its warm cache --------------------------------
+        crh5 = None
+        if args.crh5:
+            print()
+            cache = os.path.join(root, "crh5")
+            os.makedirs(cache)
+            cold = measure(CRH5, cache, args)
+            warm = measure(CRH5, cache, args) if cold.get("ok") else {"ok": False}
+            for label, r in (("cold", cold), ("warm", warm)):
+                status = "ok" if r.get("ok") else r.get("error", "failed")
+                print(f"  {os.path.relpath(CRH5, REPO)} {label}: import {_s(r, 'import_s').strip()} s, load "
+                      f"{_s(r, 'load_s').strip()} s, compile {_s(r, 'compile_s').strip()} s, process "
+                      f"{_s(r, 'process_s').strip()} s: {status}", flush=True)
+            switches = []
+            for name in SWITCH_SCENARIOS if warm.get("ok") else ():
+                switches.append((name, *cli_switch(cache, os.path.join(root, f"switch-{name}.h5"), name, args)))
+            crh5 = (cold, warm, switches)
+
         # -- the `blocksim run` command ---------------------------------------------------------------
         print()
         h5 = os.path.join(root, "cli.h5")
@@ -250,6 +325,8 @@ def main() -> int:
         print(f"  warm (caches filled), {len(warm_t)} runs: best {min(warm_t):.2f}  median "
               f"{statistics.median(warm_t):.2f}   goal < 2 s: {'met' if min(warm_t) < 2.0 else 'MISSED'}")
         print(f"  last output: {line}  (exit {rc})")
+        if crh5 is not None:
+            report_goals(rows, crh5)
     finally:
         shutil.rmtree(root, ignore_errors=True)
     return 0

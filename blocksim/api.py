@@ -32,7 +32,18 @@ class Model(Diagram):
         return evaluate_blocks(self, overrides)
 
     def compile(self, overrides: dict[str, Any] | None = None, cache_dir: str | None = None) -> Simulation:
-        """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk)."""
+        """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk).
+
+        Args:
+            overrides: parameter values on top of those given to ``load()``; unlike
+                :meth:`~blocksim.simulation.Simulation.set_param`, they may change structural
+                parameters.
+            cache_dir: where compiled schedules are kept (default: ``$BLOCKSIM_CACHE_DIR``, else
+                ``~/.cache/blocksim``).
+
+        Returns:
+            The :class:`~blocksim.simulation.Simulation`, reset to t = 0.
+        """
         return compile_model(self, overrides or {}, cache_dir=cache_dir)
 
 

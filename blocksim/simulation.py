@@ -47,7 +47,16 @@ class Interrupted(Exception):
 
 @dataclass
 class Snapshot:
-    """The whole state of a simulation at one step (restore gives a bit-identical continuation)."""
+    """The whole state of a simulation at one step, taken by :meth:`Simulation.snapshot`:
+    :meth:`Simulation.restore` of it gives a bit-identical continuation.
+
+    Attributes:
+        k: the step it was taken at (the time is ``k * dt``).
+        mem: a copy of the simulation's one float64 array: signals, states, parameters and scratch.
+        seed: the run seed in force.
+        overrides: the parameter overrides in force (``set_param`` and those given to ``compile``).
+        values: each block's parameter values, by block path.
+    """
 
     k: int
     mem: np.ndarray      # signals, states, parameters and scratch
@@ -58,7 +67,20 @@ class Snapshot:
 
 @dataclass
 class RunResult:
-    """What a run produced: the log path (or the log in memory), the steps and the wall time."""
+    """What a run produced: the log path (or the log in memory), the steps and the wall time.
+
+    ``result["block.port"]`` is a logged signal of a log kept in memory (a KeyError names the
+    logged ones otherwise).
+
+    Attributes:
+        steps: base steps the run computed.
+        t_end: the simulated time it stopped at [s].
+        wall_s: wall-clock time of the run, compilation excluded [s].
+        path: the HDF5 log it wrote, or None (a log in memory, or none).
+        time: the time of each logged sample [s], for a log kept in memory; else None.
+        signals: each logged signal of a log kept in memory, by name with ``/`` for ``.``
+            (``"plant/y"``): one row per sample, one column per element of a wider signal.
+    """
 
     steps: int
     t_end: float
@@ -189,12 +211,23 @@ class Simulation:
         self.module.chunk(k, 0, self.dt, self.mem, self._no_log, False, 1)
 
     def snapshot(self) -> Snapshot:
-        """Copy the whole state."""
+        """Copy the whole state: step, signals, states, parameters, seed and overrides.
+
+        Returns:
+            A :class:`Snapshot` (a copy: running on does not change it) that :meth:`restore`
+            returns to.
+        """
         return Snapshot(self.k, self.mem.copy(), self.seed, dict(self.overrides),
                         {n.path: n.block.values for n in self.layout.nodes})
 
     def restore(self, snap: Snapshot) -> None:
-        """Return to a snapshot's state exactly."""
+        """Return to a snapshot's state exactly: running on from it repeats, bit for bit, what
+        ran on from the moment it was taken.
+
+        Args:
+            snap: a :class:`Snapshot` taken by :meth:`snapshot`; its parameter values and
+                overrides come back with it.
+        """
         self.k = snap.k
         self.mem[:] = snap.mem
         self.seed = snap.seed
@@ -276,7 +309,19 @@ class Simulation:
 
     def set_param(self, name: str, value: Any) -> None:
         """Change a diagram parameter (``NAME``) or a block parameter (``path.param``) without
-        recompiling. Initial conditions take effect at the next :meth:`reset`."""
+        recompiling. Initial conditions take effect at the next :meth:`reset`.
+
+        Args:
+            name: a diagram parameter (``Udc_ref``), a block parameter (``pi.kp``) or one inside
+                a subsystem (``ctrl/pi.kp``).
+            value: its new value: a number, a list, or an expression string as a diagram takes it.
+
+        Raises:
+            SimulationError: no parameter has that name, the value is refused (out of range,
+                wrong type, an unknown name in an expression), or the parameter is structural or
+                would change the schedule's shape: recompile with ``model.compile(overrides)``
+                to change it.
+        """
         self.set_params({name: value})
 
     def set_params(self, values: dict[str, Any]) -> None:
@@ -355,17 +400,34 @@ class Simulation:
             reset: bool = True, log_attrs: dict[str, Any] | None = None) -> RunResult:
         """Run from t = 0 (``reset=True``) or from now, to ``stop_time``.
 
-        ``log``: an HDF5 path; ``None`` keeps the log in memory (``RunResult.signals``); ``False`` logs nothing.
-        The log holds the samples k = 0, d, 2d, ... up to and including the step at ``stop_time``.
-        A log file may replace only an earlier blocksim log that is none of the run's
-        :meth:`input_files` (:mod:`blocksim.outputs`); ``log_attrs`` adds root attributes to it.
-        An in-memory log larger than :func:`blocksim.limits.max_memory_log_bytes` is refused before
-        the run; so is a run of more than :data:`blocksim.limits.MAX_STEPS` steps.
-        Raises :class:`Interrupted` on Ctrl-C/SIGTERM (the file holds every flushed chunk),
-        :class:`SimulationError` on NaN/Inf, naming the block, the port and the time (the log, in
-        its file or as the error's ``result``, keeps every row before the faulty step), and
-        :class:`~blocksim.errors.PathError` when the log cannot be written (the file keeps its last
-        flushed chunk where it can).
+        The log holds the samples k = 0, d, 2d, ... (d the decimation) up to and including the
+        step at ``stop_time``. A log file may replace only an earlier blocksim log that is none of
+        the run's :meth:`input_files` (:mod:`blocksim.outputs`). An in-memory log larger than
+        :func:`blocksim.limits.max_memory_log_bytes` is refused before the run; so is a run of
+        more than :data:`blocksim.limits.MAX_STEPS` steps.
+
+        Args:
+            stop_time: the simulated time to stop at [s] (default: the diagram's ``solver.stop_time``).
+            log: an HDF5 path to log to; ``None`` keeps the log in memory (``RunResult.signals``);
+                ``False`` logs nothing.
+            seed: the run seed when ``reset`` (default: the diagram's ``seed``); each block draws
+                its random values from it and its own path.
+            progress: show a progress bar on stderr (default: when stderr is a terminal).
+            decimation: log every ``decimation``-th base step (default: the diagram's ``log.decimation``).
+            reset: start from t = 0 with initial states (:meth:`reset`); ``False`` goes on from the
+                current state and time.
+            log_attrs: extra root attributes of the HDF5 log file.
+
+        Returns:
+            The :class:`RunResult`: steps, end time, wall time, and the log's path or its samples.
+
+        Raises:
+            Interrupted: on Ctrl-C/SIGTERM (the file holds every flushed chunk).
+            SimulationError: on NaN/Inf, naming the block, the port and the time (the log, in its
+                file or as the error's ``result``, keeps every row before the faulty step); on a
+                stop time or seed out of range, or an in-memory log over the bound.
+            PathError: when the log cannot be written (the file keeps its last flushed chunk
+                where it can).
         """
         stop = self.stop_time if stop_time is None else float(stop_time)
         k_stop = self._steps(stop)        # the last logged step; no integration past it
@@ -478,11 +540,29 @@ class Simulation:
                   logs: Sequence[str | os.PathLike | None] | None = None,
                   seeds: Sequence[int] | None = None) -> list[RunResult]:
         """Run one member per parameter set in one call (numba ``prange`` over the members), each
-        from t = 0 with its own parameters (initial conditions included), seed and log (an HDF5
-        path, or None for memory). The simulation's own state is left as it was. Logs follow the
-        rules of :meth:`run` (file targets, the memory bound, the step bound); on NaN/Inf the
-        SimulationError names the member and the first faulty step, its log keeps every row before
-        it, and the error's ``results`` hold the members' logs kept in memory."""
+        from t = 0 with its own parameters (initial conditions included), seed and log. The
+        simulation's own state is left as it was. Logs follow the rules of :meth:`run` (file
+        targets, the memory bound, the step bound); every member logs with the diagram's
+        ``log.decimation``.
+
+        Args:
+            param_sets: one dict of parameter values per member, as :meth:`set_param` takes them
+                (``{"pi.kp": 2.0, "tau_s": 0.05}``), on top of the simulation's overrides.
+            stop_time: the simulated time every member stops at [s] (default: the diagram's).
+            logs: one HDF5 path per member, or None to keep that member's log in memory
+                (default: all in memory); two members may not share a file.
+            seeds: one run seed per member (default: the diagram's seed for all).
+
+        Returns:
+            One :class:`RunResult` per member, in the order of ``param_sets``.
+
+        Raises:
+            SimulationError: on NaN/Inf, naming the member and the first faulty step (its log
+                keeps every row before it; the error's ``results`` hold the members' logs kept in
+                memory), or a parameter set refused as :meth:`set_param` refuses it.
+            ValueError: ``seeds`` or ``logs`` of another length than ``param_sets``, or two
+                members logging to one file.
+        """
         B = len(param_sets)
         if B == 0:
             return []

@@ -36,7 +36,19 @@ class Model(Diagram):
                 on_compile: Callable[[str], None] | None = None) -> Simulation:
         """Compile into a :class:`~blocksim.simulation.Simulation` (numba schedule, cached on disk;
         one schedule per diagram structure, whatever the parameter values and scenario).
-        ``on_compile(reason)`` is called before a schedule no cache holds is compiled."""
+
+        Args:
+            overrides: parameter values on top of those given to ``load()``; unlike
+                :meth:`~blocksim.simulation.Simulation.set_param`, they may change structural
+                parameters.
+            cache_dir: where compiled schedules are kept (default: ``$BLOCKSIM_CACHE_DIR``, else
+                ``~/.cache/blocksim``).
+            on_compile: called as ``on_compile(reason)`` before a schedule no cache holds is
+                compiled.
+
+        Returns:
+            The :class:`~blocksim.simulation.Simulation`, reset to t = 0.
+        """
         return compile_model(self, overrides or {}, cache_dir=cache_dir, on_compile=on_compile)
 
 

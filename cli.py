@@ -117,6 +117,28 @@ def _check_log_target(model, path: str, stop_time: float | None) -> None:
     from blocksim.simulation import input_files
     check_stop_time(model, stop_time)
     outputs.check_target(path, outputs.LOG, input_files(model))
+    _warn_other_diagram(model, path)
+
+
+def _warn_other_diagram(model, path: str) -> None:
+    """One warning line (stderr) before a run replaces the log of another diagram (another file,
+    or the same file now naming another diagram): two diagrams' results should not share a name
+    by accident, but the run goes on, as a rerun of the same diagram goes on silently."""
+    from blocksim.errors import PathError
+    from blocksim.h5log import open_log
+    from blocksim.limits import quote
+    if not os.path.isfile(path):
+        return
+    try:
+        with open_log(path) as log:
+            name, file = str(log.attrs.get("diagram_name", "")), str(log.attrs.get("diagram_file", ""))
+    except PathError:
+        return            # outputs.check_target accepted it as a log: an unreadable one is simply replaced
+    same_file = bool(file) and os.path.abspath(file) == os.path.abspath(model.file)
+    if same_file and name == model.name:
+        return
+    print(f"{quote(path)}: warning: replacing the log of diagram {quote(name)} ({quote(file)}) with a run of "
+          f"{quote(model.name)} ({quote(model.file)}); name another --out to keep both", file=sys.stderr)
 
 
 # -- command-line values -------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """Helpers to exercise one block's kernels outside a diagram (for unit tests of a block)."""
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numba
@@ -60,3 +61,13 @@ class BlockHarness:
         if self._der is not None:
             self._der(float(t), self.x, self.z, self._u(u), self.p, dx)
         return dx
+
+
+#: A line a command prints on stderr before numba compiles a new schedule (cli.announce_compile).
+COMPILE_NOTE = re.compile(r"^[^\n]*: compiling \([^\n]*\)\n", re.M)
+
+
+def without_compile_notes(stderr: str) -> str:
+    """``stderr`` of a blocksim command without its "NAME: compiling (why)" lines, for tests that
+    check the rest of it exactly (whether a schedule compiles depends on the cache)."""
+    return COMPILE_NOTE.sub("", stderr)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import cli
+from blocksim.testing import without_compile_notes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -238,7 +239,8 @@ def test_interrupted_run_keeps_a_readable_log(tmp_path, signum):
             proc.communicate()
     assert proc.returncode == 130, err
     assert "Traceback" not in err
-    m = re.fullmatch(r"blocksim: interrupted at t = (\S+) s; (.+) holds (\d+) samples up to the interruption\n", err)
+    m = re.fullmatch(r"blocksim: interrupted at t = (\S+) s; (.+) holds (\d+) samples up to the interruption\n",
+                     without_compile_notes(err))
     assert m, err
     t_stop, path, rows = float(m.group(1)), m.group(2), int(m.group(3))
     assert path == str(log) and 0 < t_stop < 1000

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import cli
+from blocksim.testing import without_compile_notes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,6 +69,7 @@ def check_kept_log(path: Path, rows: int, t_last: float) -> None:
 
 def parse_kept(err: str, path: str, cause: str) -> tuple[int, float]:
     import re
+    err = without_compile_notes(err)
     m = re.fullmatch(re.escape(f"{path}: error: cannot write the log: {cause}; the log keeps the ")
                      + r"(\d+) samples up to t = (\S+) s written before\n", err)
     assert m, err

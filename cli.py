@@ -262,11 +262,10 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_run)
 
 
-def announce_compile(name: str) -> Callable[[str], None]:
-    """What a verb prints (stderr) before numba compiles a new schedule of diagram ``name``: why."""
-    def announce(reason: str) -> None:
-        print(f"{name}: compiling ({reason})", file=sys.stderr, flush=True)
-    return announce
+def announce_compile(name: str, reason: str) -> None:
+    """What every verb prints (stderr) before numba compiles a new schedule of diagram ``name``:
+    why (blocksim.api.default_on_compile)."""
+    print(f"{name}: compiling ({reason})", file=sys.stderr, flush=True)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -275,7 +274,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     path = _log_path(model, args.out)
     _check_log_target(model, path, args.stop_time)
     t0 = time.perf_counter()
-    sim = model.compile(overrides, on_compile=announce_compile(model.name))
+    sim = model.compile(overrides)
     compile_s = time.perf_counter() - t0
     if args.compile_profile:
         info = sim.compile_info
@@ -779,6 +778,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stdout.flush()       # --help into a closed pipe: the BrokenPipeError is here
             raise
         previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+        import blocksim.api
+        announce, blocksim.api.default_on_compile = blocksim.api.default_on_compile, announce_compile
         show = warnings.showwarning
         warnings.showwarning = _one_line_cache_warnings(show)
         try:
@@ -791,6 +792,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return status
         finally:
             warnings.showwarning = show
+            blocksim.api.default_on_compile = announce
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
     except BrokenPipeError:

@@ -22,6 +22,12 @@ from .spec import Diagram, Scope
 from .yamlio import as_mapping, load_yaml_file, load_yaml_text, value_loc
 
 
+#: Called as ``(diagram name, reason)`` before numba compiles a schedule that no cache holds,
+#: when the compile call passes no ``on_compile`` of its own: the command line prints it on
+#: stderr for every verb; None (the default in Python) says nothing.
+default_on_compile: Callable[[str, str], None] | None = None
+
+
 class Model(Diagram):
     """A loaded, flattened diagram (the fields of :class:`~blocksim.spec.Diagram`) with the
     operations that need the later stages: evaluating its parameters and compiling it."""
@@ -63,6 +69,9 @@ def compile_model(model: Diagram, overrides: dict[str, Any], cache_dir: str | No
     t0 = time.perf_counter()
     layout = build_layout(model, overrides)
     t1 = time.perf_counter()
+    if on_compile is None and default_on_compile is not None:
+        announce = default_on_compile
+        on_compile = lambda reason: announce(model.name, reason)   # noqa: E731
     module, source, digest, info = build_schedule(layout, cache_dir, on_compile)
     t2 = time.perf_counter()
     sim = Simulation(layout, module, source, digest, overrides)

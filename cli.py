@@ -268,6 +268,19 @@ def announce_compile(name: str, reason: str) -> None:
     print(f"{name}: compiling ({reason})", file=sys.stderr, flush=True)
 
 
+def _process_age_s() -> float | None:
+    """Seconds since this process started (Linux: /proc; None elsewhere), so that a profile can
+    count the interpreter's start and the imports too."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as fh:
+            start_ticks = int(fh.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime", encoding="ascii") as fh:
+            uptime_s = float(fh.read().split()[0])
+        return uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     t_load = time.perf_counter()
     model, overrides = _load(args.diagram, args.set, args.scenario, args.seed, args.allow_import)
@@ -279,10 +292,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.compile_profile:
         info = sim.compile_info
         stages = {"load": t0 - t_load, **info.seconds}
+        age = _process_age_s()
+        since = f" ({age:.2f} s since the command started)" if age is not None else ""
         print(f"{model.name}: compile profile ({info.status}"
               f"{': ' + info.reason if info.reason else ''}): " +
               ", ".join(f"{k} {stages[k]:.2f} s" for k in ("load", "layout", "generate", "import", "compile")
-                        if k in stages) + f"; total {t0 - t_load + compile_s:.2f} s", file=sys.stderr)
+                        if k in stages) + f"; total {t0 - t_load + compile_s:.2f} s{since}", file=sys.stderr)
     stop = args.stop_time if args.stop_time is not None else sim.stop_time
     from blocksim.errors import SimulationError
     try:

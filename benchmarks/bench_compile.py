@@ -19,8 +19,9 @@ The dual rectifier (diagrams/dual_rectifier_pi.yaml) is measured as the chains a
 warm. The scenario switch: on the caches its warm run filled (the diagram alone), ``blocksim run
 diagrams/dual_rectifier_pi.yaml --scenario S --stop-time 0 --compile-profile`` for several
 scenarios S, each a fresh process; the process wall time (an upper bound of "command to first
-step": it also writes an empty log and exits) and the profile's own total (load, layout,
-generate, import) are printed.
+step": it also writes an empty log and exits) and the profile's time from the process start to
+the first step (Linux: the process's age from /proc, so the interpreter's start and the imports
+count) are printed; the goal is judged on the latter.
 
 Run: ``.venv/bin/python benchmarks/bench_compile.py [--sizes 10 30 50 100 1000] [--timeout 60]
 [--inline never] [--recursion-limit 20000] [--no-crh5]``.
@@ -31,6 +32,7 @@ import argparse
 import json
 import math
 import os
+import re
 import resource
 import shutil
 import statistics
@@ -178,10 +180,8 @@ def cli_switch(cache: str, out_h5: str, scenario: str, args) -> tuple[float, flo
                        timeout=args.timeout, preexec_fn=_limit(args.mem_gb))
     wall = time.perf_counter() - t0
     profile = next((x for x in p.stderr.splitlines() if "compile profile" in x), f"exit {p.returncode}")
-    total = None
-    if "; total " in profile:
-        total = float(profile.rsplit("; total ", 1)[1].split()[0])
-    return wall, total, profile
+    since = re.search(r"\(([0-9.]+) s since the command started\)", profile)
+    return wall, float(since.group(1)) if since else None, profile
 
 
 def report_goals(rows, crh5) -> None:
@@ -200,13 +200,15 @@ def report_goals(rows, crh5) -> None:
               f"{goal:g} s: {'met' if t <= goal else 'MISSED'}")
     if switches:
         walls = [w for _, w, _, _ in switches]
-        totals = [t for _, _, t, _ in switches if t is not None]
+        firsts = [t for _, _, t, _ in switches if t is not None]
         for name, w, t, line in switches:
             print(f"  scenario switch to {name}: process {w:.2f} s; {line.split(': ', 1)[-1]}")
-        best, worst = min(walls), max(walls)
-        print(f"  scenario switch on a warm cache, command to first step: process wall {best:.2f}-{worst:.2f} s "
-              f"(an upper bound), in-process {min(totals):.2f}-{max(totals):.2f} s; goal <= {GOAL_SWITCH:g} s: "
-              f"{'met' if worst <= GOAL_SWITCH else 'MISSED'} (judged on the process wall time)")
+        if not firsts:
+            print("  scenario switch: no time to the first step measured (not Linux?)")
+            return
+        print(f"  scenario switch on a warm cache, command to first step: {min(firsts):.2f}-{max(firsts):.2f} s "
+              f"(whole process {min(walls):.2f}-{max(walls):.2f} s); goal <= {GOAL_SWITCH:g} s: "
+              f"{'met' if max(firsts) <= GOAL_SWITCH else 'MISSED'}")
 
 
 def _s(res: dict, key: str) -> str:

@@ -214,9 +214,10 @@ def check_stop_time(model, stop_time: float | None, flag: str = "--stop-time") -
             raise CommandError(str(exc), flag) from None
 
 
-def add_set(p: argparse.ArgumentParser) -> None:
-    """The options of every verb that loads a diagram: ``--set``, ``--scenario`` and ``--allow-import``."""
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+def add_set(p: argparse.ArgumentParser, set_action: type[argparse.Action] | str = "append") -> None:
+    """The options of every verb that loads a diagram: ``--set``, ``--scenario`` and ``--allow-import``
+    (``set_action``: how ``--set`` is kept; compare's keeps its order among the ``--variant`` flags)."""
+    p.add_argument("--set", action=set_action, metavar="NAME=VALUE",
                    help="override a diagram parameter (NAME) or a block parameter (block.param); repeatable")
     p.add_argument("--scenario", metavar="NAME", type=name_value,
                    help="scenario file, or its name under the diagram's scenarios/ folder (default: the "
@@ -413,32 +414,101 @@ def add_band(p: argparse.ArgumentParser) -> None:
                         "band (default 0.02)")
 
 
+class _InOrder(argparse.Action):
+    """``blocksim compare``'s ``--variant NAME`` and ``--set NAME=VALUE``, kept in the order given
+    (``args.plan``: ("variant", NAME) and ("set", PAIR) items; ``--set`` also goes to ``args.set``):
+    a ``--set`` belongs to the ``--variant`` before it, or to every run before the first. A variant
+    named twice is argparse's error."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        plan = list(getattr(namespace, "plan", None) or [])
+        if self.dest == "variant" and ("variant", values) in plan:
+            parser.error(f"argument --variant: variant {_quote(values)} is given twice: each variant needs a name "
+                         "of its own")
+        plan.append((self.dest, values))
+        namespace.plan = plan
+        setattr(namespace, self.dest, [*(getattr(namespace, self.dest, None) or []), values])
+
+
+def variant_value(text: str) -> str:
+    """``--variant``: a name (:func:`blocksim.compare.variant_problem`: it names a row, a trace and a log)."""
+    from blocksim.compare import variant_problem
+    problem = variant_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(problem.replace("a variant name is", "expects a name of", 1))
+    return text
+
+
+def variants_of(plan: Sequence[tuple[str, str]]) -> tuple[list[str], list[tuple[str, dict[str, str]]] | None]:
+    """``blocksim compare``'s flags in order (:class:`_InOrder`) as (the ``--set`` pairs of every
+    run, [(variant, its own overrides)] or None without ``--variant``)."""
+    common: list[str] = []
+    variants: list[tuple[str, list[str]]] = []
+    for kind, value in plan:
+        if kind == "variant":
+            variants.append((value, []))
+        elif variants:
+            variants[-1][1].append(value)
+        else:
+            common.append(value)
+    if not variants:
+        return common, None
+    return common, [(name, set_overrides(sets)) for name, sets in variants]
+
+
 def add_compare(sub: argparse._SubParsersAction) -> None:
     """``blocksim compare``."""
-    p = sub.add_parser("compare", help="run several diagrams on one scenario: one metrics table, one overlay figure")
+    p = sub.add_parser("compare", help="run several diagrams, or variants of one, on one scenario: one metrics "
+                                       "table, one overlay figure")
     p.add_argument("diagrams", nargs="+", metavar="DIAGRAM")
+    p.add_argument("--variant", action=_InOrder, metavar="NAME", type=variant_value,
+                   help="a variant of the one DIAGRAM: the --set flags after it are its own (those before the "
+                        "first --variant apply to every variant); repeatable, each name once")
     p.add_argument("--out", default=os.path.join("runs", "compare"), help="folder of the logs (default runs/compare)")
     p.add_argument("-o", "--output", help="PNG path (default OUT/compare-SCENARIO.png)")
     p.add_argument("--seed", type=seed_value, help="seed of the scenario's random draws (default: its own)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     add_band(p)
-    add_set(p)
-    p.set_defaults(func=cmd_compare)
+    add_set(p, set_action=_InOrder)
+    p.set_defaults(func=cmd_compare, check_values=_check_compare)
+
+
+def _check_compare(args: argparse.Namespace) -> None:
+    """Variants are of one diagram."""
+    if args.variant and len(args.diagrams) != 1:
+        raise CommandError(f"variants are of one diagram: give one DIAGRAM with --variant, not {len(args.diagrams)}",
+                           "--variant")
+
+
+def compare_title(rows: Sequence[dict], scenario: str, common: dict[str, str], seed: int | None) -> str:
+    """The comparison figure's title: the diagram (with variants) or diagrams, the scenario, the seed
+    and the ``--set`` values every run shares (each variant's own are in its legend entry)."""
+    names = list(dict.fromkeys(r.get("name", r["diagram"]) for r in rows))
+    parts = [", ".join(names), f"scenario {scenario}"]
+    if seed is not None:
+        parts.append(f"seed {seed}")
+    if common:
+        parts.append(", ".join(f"{k}={v}" for k, v in common.items()))
+    return " · ".join(parts)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from blocksim.compare import format_table, run_compare
     from blocksim.metrics import MetricsError
     from blocksim.plotting import plot_compare
+    common_sets, variants = variants_of(getattr(args, "plan", None) or [])
+    common = set_overrides(common_sets)
     with errors_at("blocksim compare", MetricsError, exit_code=EXIT_MISMATCH), _allowing(args.allow_import):
-        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=set_overrides(args.set),
-                           band=args.band, figure=args.output or os.path.join(args.out, "compare-{scenario}.png"))
+        rows = run_compare(args.diagrams, args.scenario, args.out, seed=args.seed, overrides=common,
+                           band=args.band, figure=args.output or os.path.join(args.out, "compare-{scenario}.png"),
+                           variants=variants)
     scen = rows[0]["scenario"] if rows else ""
     print(f"scenario: {scen}" + (f", seed {args.seed}" if args.seed is not None else "")
           + (f", settling band +-{args.band * 100:g} %" if args.band is not None else ""))
     print(format_table(rows, markdown=args.markdown))
     png = rows[0]["figure"] if rows else args.output
-    plot_compare(rows, png, title=f"scenario {scen}", inputs=[(d, "a compared diagram") for d in args.diagrams])
+    plot_compare(rows, png, title=compare_title(rows, scen, common, args.seed),
+                 inputs=[(d, "a compared diagram") for d in args.diagrams])
     print(f"figure: {png}; logs: " + ", ".join(r["h5"] for r in rows))
     return 0
 
@@ -513,9 +583,12 @@ def cmd_blocks(args: argparse.Namespace) -> int:
 
 def add_plot(sub: argparse._SubParsersAction) -> None:
     """``blocksim plot``."""
-    p = sub.add_parser("plot", help="plot logged signals (or a preset figure) to PNG")
-    p.add_argument("h5")
-    p.add_argument("signals", nargs="*", metavar="SIGNAL", help="block.port or sub/block.port")
+    p = sub.add_parser("plot", help="plot logged signals (or a preset figure) of one log, or of several overlaid, "
+                                    "to PNG")
+    p.add_argument("h5", metavar="H5")
+    p.add_argument("signals", nargs="*", metavar="SIGNAL",
+                   help="more logs to overlay (each an existing HDF5 file, or a name ending in .h5 or .hdf5), then "
+                        "the signals: block.port or sub/block.port")
     p.add_argument("-o", "--output", required=True, help="PNG path")
     p.add_argument("--preset", metavar="NAME",
                    help="a plot view that the log's diagram declares in its plots: section (docs/metrics.md)")
@@ -530,19 +603,47 @@ def _check_plot(args: argparse.Namespace) -> None:
                            "--start")
 
 
+def _is_log_argument(text: str) -> bool:
+    """Whether a positional argument of ``blocksim plot`` after the first names a log: an existing
+    HDF5 file, or a name ending in .h5 or .hdf5 (then the log reader says what is wrong with it)."""
+    from blocksim.outputs import is_hdf5
+    if text.lower().endswith((".h5", ".hdf5")):
+        return True
+    try:
+        return os.path.isfile(text) and is_hdf5(text)
+    except OSError:
+        return False
+
+
+def plot_arguments(first: str, rest: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``blocksim plot``'s positional arguments as (the logs, the signals): the first argument and
+    every one after it that names a log (:func:`_is_log_argument`), then the signals."""
+    logs, rest = [first], list(rest)
+    while rest and _is_log_argument(rest[0]):
+        logs.append(rest.pop(0))
+    return logs, rest
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from blocksim.h5log import open_log
     from blocksim.metrics import MetricsError
     from blocksim.plotting import check_figure, plot_preset, plot_signals
-    open_log(args.h5).close()                  # a file that is not a log: its one line, before any work
-    if bool(args.signals) == bool(args.preset):
-        raise CommandError("give either signals or --preset", args.h5)
-    check_figure(args.output, [(args.h5, "the log being plotted")])
+    logs, signals = plot_arguments(args.h5, args.signals)
+    for log in logs:
+        open_log(log).close()                  # a file that is not a log: its one line, before any work
+    twice = [log for i, log in enumerate(logs) if any(os.path.samefile(log, other) for other in logs[:i])]
+    if twice:
+        raise CommandError("is given twice: each log is overlaid once", twice[0])
+    if bool(signals) == bool(args.preset):
+        raise CommandError("give either signals or --preset" + (" (the other arguments are all logs)" if
+                                                                 len(logs) > 1 and not signals else ""), args.h5)
+    inputs = [(log, "the log being plotted") for log in logs]
+    check_figure(args.output, inputs)
     with errors_at(args.h5, KeyError, MetricsError):
         if args.preset:
-            plot_preset(args.h5, args.preset, args.output, start=args.start, end=args.end)
+            plot_preset(logs if len(logs) > 1 else args.h5, args.preset, args.output, start=args.start, end=args.end)
         else:
-            plot_signals(args.h5, args.signals, args.output, start=args.start, end=args.end)
+            plot_signals(logs if len(logs) > 1 else args.h5, signals, args.output, start=args.start, end=args.end)
     print(f"wrote {args.output}")
     return 0
 

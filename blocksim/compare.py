@@ -14,7 +14,12 @@ logged reference ``reference_signal`` r(t) and a ``hold`` signal. The table has 
 - the first of the section's ``currents``: its THD, and the power factor, over the last cycles of
   the last segment.
 
-The column headers use the section's ``labels`` (signal, symbol, reference, unit). The table
+Variants of one diagram (``blocksim compare D.yaml --variant slow --set ctrl.kp=1.5 --variant fast
+--set ctrl.kp=3``) run the one diagram once per variant, each with its own ``--set`` values; their
+rows and traces are named by the variant.
+
+The column headers use the section's ``labels`` (signal, symbol, reference, unit; the unit, when
+the labels give none, is the one the log records for the controlled signal). The table
 prints 5 significant digits: controllers that differ by 0.02 % of IAE or 2e-5 of PF are told apart.
 The figure (:func:`blocksim.plotting.plot_compare`) overlays every diagram's controlled signal and
 first current.
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from typing import Any, Sequence
 
 import numpy as np
@@ -115,6 +121,8 @@ def _cell(v: Any) -> str:
 def format_table(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
     """The rows of :func:`run_compare` as a text (or Markdown) table, worded with the first row's labels."""
     cols = columns(rows[0].get("labels"), rows[0].get("current", "")) if rows else COLUMNS
+    if rows and rows[0].get("variant"):          # variants of one diagram: the rows are named by variant
+        cols = (("diagram", "variant", ""), *cols[1:])
     heads = [f"{h} ({u})" if u else h for _k, h, u in cols]
     cells = [[_cell(r.get(k)) for k, _h, _u in cols] for r in rows]
     if markdown:
@@ -128,50 +136,89 @@ def format_table(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
     return "\n".join(out)
 
 
+#: A variant's name: it names a row of the table, a trace of the figure and a part of the log's name.
+VARIANT_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]{0,63}$")
+
+
+def variant_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a variant (None when it can)."""
+    if not isinstance(name, str) or not VARIANT_RE.match(name):
+        return (f"a variant name is 1 to 64 letters, digits, '_', '-', '+' or '.', not starting with '-', '+' or '.', "
+                f"got {outputs.quote(name)}")
+    return None
+
+
 def run_compare(diagrams: Sequence[str], scenario: str | None, out_dir: str, seed: int | None = None,
                 overrides: dict[str, Any] | None = None, progress: bool = False,
-                band: float | None = None, figure: str | None = None) -> list[dict[str, Any]]:
+                band: float | None = None, figure: str | None = None,
+                variants: Sequence[tuple[str, dict[str, Any]]] | None = None) -> list[dict[str, Any]]:
     """Run every diagram on ``scenario`` and summarise each (logs in ``out_dir``, named
     ``{name}-{scenario}.h5``); ``band``: the settling band in place of each diagram's ``metrics``
-    one. Every output is checked before the first run (:mod:`blocksim.outputs`): the folder, each
-    log (a blocksim log may be replaced, nothing else; two diagrams may not share one) and, when
+    one. With ``variants`` ([(name, overrides), ...]: ``blocksim compare D --variant NAME --set
+    ...``) the one diagram of ``diagrams`` runs once per variant, with ``overrides`` and then the
+    variant's own on top, its log ``{name}-{variant}-{scenario}.h5`` and its row named by the
+    variant. Every output is checked before the first run (:mod:`blocksim.outputs`): the folder,
+    each log (a blocksim log may be replaced, nothing else; two runs may not share one) and, when
     given, the ``figure`` path (``{scenario}`` in it is replaced by the scenario's name), which
-    may replace none of the logs or diagrams; each row's ``figure`` holds its resolved path."""
+    may replace none of the logs or diagrams; each row's ``figure`` holds its resolved path.
+    A row also holds ``name`` (the diagram's), ``variant`` (None without variants) and
+    ``variant_overrides`` (the variant's own values)."""
     if band is not None:
         band = check_band(band)                  # before the runs, not after them
+    overrides = dict(overrides or {})
+    if variants is not None:
+        if len(diagrams) != 1:
+            raise ValueError(f"variants are of one diagram: give one diagram with them, not {len(diagrams)}")
+        names = [v[0] for v in variants]
+        for name in names:
+            problem = variant_problem(name)
+            if problem:
+                raise ValueError(problem)
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"variant '{twice[0]}' is given twice: each variant needs a name of its own")
+        runs = [(diagrams[0], name, {**overrides, **dict(own)}, dict(own)) for name, own in variants]
+    else:
+        runs = [(path, None, overrides, {}) for path in diagrams]
     outputs.check_folder(out_dir, create=False)
     planned = []
-    for path in diagrams:
-        model = blocksim.load(path, overrides or {}, scenario=scenario, seed=seed)
+    for path, variant, sets, own in runs:
+        model = blocksim.load(path, sets, scenario=scenario, seed=seed)
         scen = model.scenario["name"] if model.scenario else "default"
         try:
-            name = outputs.format_template("{name}-{scenario}.h5", name=model.name, scenario=scen)
+            if variant is None:
+                name = outputs.format_template("{name}-{scenario}.h5", name=model.name, scenario=scen)
+            else:
+                name = outputs.format_template("{name}-{variant}-{scenario}.h5", name=model.name, variant=variant,
+                                               scenario=scen)
         except ValueError as exc:
             raise DiagramError(f"the log of the comparison: {exc}", model.loc) from None
         h5 = os.path.join(out_dir, name)
         if any(os.path.abspath(h5) == os.path.abspath(p[2]) for p in planned):
             raise PathError(outputs.quote(h5), "would be the log of two of the compared diagrams (the same name "
                                                "and scenario): give them different names")
-        planned.append((model, scen, h5))
-    inputs = [(p, "a compared diagram") for p in diagrams]
-    for model, _scen, h5 in planned:
+        planned.append((model, scen, h5, variant, sets, own))
+    inputs = [(p, "a compared diagram") for p in dict.fromkeys(diagrams)]
+    for model, *_rest in planned:
         inputs += [(f, "a file a compared diagram includes") for f in model.texts if os.path.isfile(f)]
-    for _model, _scen, h5 in planned:
+    for _model, _scen, h5, *_rest in planned:
         outputs.check_target(h5, outputs.LOG, inputs)
     png = None
     if figure is not None and planned:
         png = figure.replace("{scenario}", planned[0][1])
-        check_figure(png, inputs + [(h5, "a log of this comparison") for _m, _s, h5 in planned
-                                    if os.path.exists(h5)], create_folder=True)
+        check_figure(png, inputs + [(p[2], "a log of this comparison") for p in planned
+                                    if os.path.exists(p[2])], create_folder=True)
     outputs.check_folder(out_dir, create=True)
     rows = []
-    for model, scen, h5 in planned:
-        sim = model.compile(overrides or {})
+    for model, scen, h5, variant, sets, own in planned:
+        sim = model.compile(sets)
         sim.run(log=h5, seed=seed, progress=progress)
         row = summarize(h5, band=band)
-        row["diagram"] = model.name
+        row["diagram"] = model.name if variant is None else variant
+        row["name"] = model.name
+        row["variant"] = variant
+        row["variant_overrides"] = own
         row["scenario"] = scen
         row["figure"] = png
         rows.append(row)
     return rows
-

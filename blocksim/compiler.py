@@ -392,17 +392,20 @@ def _lay_out(model: Diagram, order: list[Node], graph: nx.DiGraph, dt: float,
 
 
 def _log_signals(model: Diagram, by_path: dict[str, Node]) -> list[LogSignal]:
+    """The logged signals: every output (no ``log.signals``) or those listed, each with its unit
+    (the log entry's when it declares one, else the port's) and label (the entry's, else none)."""
     out: list[LogSignal] = []
     dt = model.solver["dt"]
     if model.log["signals"] is None:
         for node in by_path.values():
             for o in node.out_ports:
                 unit = node.block.output_ports()[o].unit
-                out.append(LogSignal(f"{node.path}/{o}", f"{node.path}.{o}", node.out_slices[o], unit,
-                                     node.rate.describe(dt)))
+                out.append(LogSignal(name=f"{node.path}/{o}", signal=f"{node.path}.{o}", sig=node.out_slices[o],
+                                     unit=unit, rate=node.rate.describe(dt)))
         return out
     seen = set()
-    for text, loc in zip(model.log["signals"], model.log["signal_locs"]):
+    metas = model.log.get("signal_meta") or [{}] * len(model.log["signals"])
+    for text, loc, meta in zip(model.log["signals"], model.log["signal_locs"], metas):
         try:
             path, port = resolve_signal(model, by_path, text)
         except KeyError as exc:
@@ -412,6 +415,8 @@ def _log_signals(model: Diagram, by_path: dict[str, Node]) -> list[LogSignal]:
             raise DiagramError(f"log: signal '{text}' listed twice", loc)
         seen.add(name)
         node = by_path[path]
-        out.append(LogSignal(name, text, node.out_slices[port], node.block.output_ports()[port].unit,
-                             node.rate.describe(dt)))
+        unit = meta.get("unit")
+        out.append(LogSignal(name=name, signal=text.strip(), sig=node.out_slices[port],
+                             unit=node.block.output_ports()[port].unit if unit is None else unit,
+                             rate=node.rate.describe(dt), label=meta.get("label") or ""))
     return out

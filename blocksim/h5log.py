@@ -15,6 +15,7 @@ not HDF5, damaged or truncated, or not a blocksim log, and a signal the log lack
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -214,7 +215,8 @@ class H5Log:
             ds.attrs["unit"] = s.unit
             ds.attrs["decimation"] = int(decimation)
             ds.attrs["sample_time"] = s.rate
-            ds.attrs["label"] = s.label
+            ds.attrs["signal"] = s.signal                 # the name as written: 'sub/pi.y'
+            ds.attrs["label"] = s.label or s.signal       # what the signal is: 'DC-link voltage'
             self.datasets.append(ds)
 
     def _flush(self) -> None:
@@ -321,6 +323,41 @@ def _h5_message(exc: BaseException) -> str:
     return quote(text)
 
 
+#: The longest unit or label a reader takes from a dataset's attributes (a log written by blocksim
+#: holds at most 200 characters; a longer one, from a damaged or foreign file, is cut).
+MAX_ATTR_TEXT_CHARS = 200
+
+
+def text_attr(value: Any) -> str:
+    """A text attribute as one printable line ('' for none or for a value that is not text)."""
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", errors="replace")
+    if not isinstance(value, str):
+        return ""
+    value = "".join(c if c.isprintable() else " " for c in value).strip()
+    return value[:MAX_ATTR_TEXT_CHARS] + "..." if len(value) > MAX_ATTR_TEXT_CHARS else value
+
+
+def dotted_name(dataset: str) -> str:
+    """A dataset path as a signal name is written: 'sub/pi/y' -> 'sub/pi.y'."""
+    block, slash, port = dataset.rpartition("/")
+    return f"{block}.{port}" if slash else dataset
+
+
+@dataclasses.dataclass(frozen=True)
+class SignalInfo:
+    """A logged signal as the log describes it (:meth:`Log.info`)."""
+
+    name: str     # the dataset path under /signals, 'sub/pi/y'
+    signal: str   # the name as the diagram wrote it, 'sub/pi.y'
+    label: str    # what it is ('DC-link voltage'); the written name when the diagram gave no label
+    unit: str     # '' when none
+
+    def axis_label(self) -> str:
+        """The label of an axis that shows it: 'DC-link voltage [V]', 'ref.y'."""
+        return f"{self.label} [{self.unit}]" if self.unit else self.label
+
+
 class Log:
     """An open blocksim log, read only (:func:`open_log`): its root attributes, ``/time`` and the
     signals under ``/signals``. Use as a context manager."""
@@ -396,6 +433,21 @@ class Log:
         if not isinstance(ds, h5py.Dataset) or ds.ndim != 1:
             raise self.damaged("it has no 1-D /time dataset")
         return np.asarray(self._read(ds, "time"), dtype=float)
+
+    def info(self, name: str, shown: str | None = None) -> "SignalInfo":
+        """What the log says about signal ``name`` ('block/port'): the name as the diagram wrote it,
+        its label and unit (:class:`SignalInfo`); MissingSignal naming ``shown`` when it has none.
+        A log written before the ``signal`` attribute existed kept the written name in ``label``."""
+        ds = self.dataset(name, shown=shown)
+        try:
+            attrs = dict(ds.attrs)
+        except Exception:   # noqa: BLE001 - attributes that cannot be read: the names are enough
+            attrs = {}
+        written = text_attr(attrs.get("signal"))
+        label = text_attr(attrs.get("label"))
+        if not written:                    # an older log: 'label' held the name as written
+            written, label = label or dotted_name(name), ""
+        return SignalInfo(name=name, signal=written, label=label or written, unit=text_attr(attrs.get("unit")))
 
     def signals(self) -> dict[str, np.ndarray]:
         """Every signal: {name: samples}."""

@@ -48,10 +48,11 @@ class LogSignal:
     """One logged signal: where it lives in the signal array and how it is written to the log."""
 
     name: str        # e.g. 'sub/pi/y' (HDF5 path under /signals)
-    label: str       # as written, 'sub/pi.y'
+    signal: str      # the name as written in the log section, 'sub/pi.y'
     sig: tuple[int, int]
-    unit: str
+    unit: str        # the log entry's unit when it declares one, else the output port's ('' for none)
     rate: str
+    label: str = ""  # the log entry's label ('DC-link voltage'); '' when it declares none
 
 
 @dataclass

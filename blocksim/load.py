@@ -261,12 +261,17 @@ def check_step_count(stop_time: float, dt: float, loc: Location) -> int:
 
 
 def parse_log(root: MarkedDict, names: dict[str, Any], top: Location) -> dict[str, Any]:
-    """The ``log`` section: file, decimation, signals (None: all) and where each signal is written."""
+    """The ``log`` section: file, decimation, signals (None: all) and where each signal is written.
+
+    An entry of ``signals`` is a name (``block.port``) or a mapping ``{signal: NAME, unit: TEXT,
+    label: TEXT}`` (:data:`LOG_SIGNAL_KEYS`); ``signals`` holds the names, ``signal_meta`` one
+    ``{"unit": str | None, "label": str | None}`` per name (None: not declared, the port's unit and
+    the name itself are used), ``signal_locs`` where each is written."""
     raw = as_mapping(root.get("log", {}), root, "log", top)
     lloc = loc_of(raw, top)
     check_keys(raw, LOG_KEYS, "log key", lloc)
     out: dict[str, Any] = {"file": raw.get("file"), "decimation": 1, "signals": None, "signal_locs": [],
-                           "file_loc": value_loc(raw, "file", lloc)}
+                           "signal_meta": [], "file_loc": value_loc(raw, "file", lloc)}
     if out["file"] is not None and not isinstance(out["file"], str):
         raise DiagramError("log 'file' must be a path", value_loc(raw, "file", lloc))
     if out["file"] is not None:      # a template: only the documented fields (blocksim.outputs)
@@ -285,8 +290,45 @@ def parse_log(root: MarkedDict, names: dict[str, Any], top: Location) -> dict[st
         for i, s in enumerate(sigs):
             sloc = value_loc(raw["signals"], i, lloc) if isinstance(raw["signals"], list) else \
                 value_loc(raw, "signals", lloc)
-            if not isinstance(s, str):
-                raise DiagramError(f"a logged signal must be 'block.port', got {s!r}", sloc)
-            out["signals"].append(s)
-            out["signal_locs"].append(sloc)
+            name, meta, nloc = _log_entry(s, sloc)
+            out["signals"].append(name)
+            out["signal_meta"].append(meta)
+            out["signal_locs"].append(nloc)
     return out
+
+
+#: The keys of a mapping entry of ``log.signals``.
+LOG_SIGNAL_KEYS = ("signal", "unit", "label")
+
+
+def _log_entry(entry: Any, loc: Location) -> tuple[str, dict[str, str | None], Location]:
+    """One entry of ``log.signals`` written at ``loc``: (the signal name, its declared unit and
+    label, where the name is written)."""
+    if isinstance(entry, str):
+        return entry, {"unit": None, "label": None}, loc
+    if not isinstance(entry, dict):
+        raise DiagramError(f"a logged signal must be 'block.port' or {{signal: block.port, unit: TEXT, label: TEXT}}, "
+                           f"got {quote(entry)}", loc)
+    check_keys(entry, LOG_SIGNAL_KEYS, "key of a logged signal", loc)
+    if "signal" not in entry:
+        raise DiagramError("a logged signal written as a mapping needs 'signal' (the name, 'block.port')", loc)
+    name = entry["signal"]
+    nloc = value_loc(entry, "signal", loc)
+    if not isinstance(name, str):
+        raise DiagramError(f"a logged signal must be 'block.port', got {quote(name)}", nloc)
+    meta: dict[str, str | None] = {}
+    for key in ("unit", "label"):
+        value = entry.get(key)
+        if value is not None and not isinstance(value, str):
+            raise DiagramError(f"the {key} of logged signal {quote(name)} must be text, got {quote(value)}"
+                               + (" (quote it: unit: '1')" if key == "unit" and isinstance(value, (int, float)) else ""),
+                               value_loc(entry, key, loc))
+        if value is not None and (not value.isprintable() or len(value) > MAX_LOG_TEXT_CHARS):
+            raise DiagramError(f"the {key} of logged signal {quote(name)} must be one line of at most "
+                               f"{MAX_LOG_TEXT_CHARS} characters, got {quote(value)}", value_loc(entry, key, loc))
+        meta[key] = None if value is None else value.strip()
+    return name, meta, nloc
+
+
+#: The longest unit or label a logged signal may declare (it goes on axis labels and legends).
+MAX_LOG_TEXT_CHARS = 200

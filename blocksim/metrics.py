@@ -31,7 +31,7 @@ from .h5log import MissingSignal, open_log
 from .metrics_spec import METRICS_DEFAULTS, SpecError, check_metrics, check_plots, signal_refs
 
 __all__ = ["MetricsError", "check_band", "overshoot", "settling_time", "moving_average", "fluctuation", "thd", "power_factor",
-           "load_spec", "load_plots", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute",
+           "load_spec", "signal_unit", "load_plots", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute",
            "format_table", "to_jsonable", "DEFAULTS"]
 
 #: Defaults of the optional keys of the ``metrics`` attribute (:data:`blocksim.metrics_spec.METRICS_DEFAULTS`).
@@ -317,10 +317,13 @@ def _parse_json(attr: Any, name: str) -> Any:
 def load_spec(h5_path: str, attr: Any = None) -> dict[str, Any]:
     """Read and check the ``metrics`` root attribute of ``h5_path`` (or parse ``attr`` when given).
 
-    Returns the spec with defaults filled in (:func:`blocksim.metrics_spec.check_metrics`). Raises
+    Returns the spec with defaults filled in (:func:`blocksim.metrics_spec.check_metrics`); read
+    from the log, a section whose ``labels`` give no ``unit`` takes the controlled signal's unit
+    from the log (:func:`signal_unit`). Raises
     :class:`MetricsError` for a missing attribute, bad JSON or a bad key.
     """
-    if attr is None:
+    from_log = attr is None
+    if from_log:
         attr = _read_attr(h5_path, "metrics")
         if attr is None:
             raise MetricsError("the log has no 'metrics' attribute (its diagram has no metrics: section)")
@@ -330,9 +333,24 @@ def load_spec(h5_path: str, attr: Any = None) -> dict[str, Any]:
     if not spec:
         raise MetricsError("the log's 'metrics' attribute is empty (its diagram has no metrics: section)")
     try:
-        return check_metrics(spec)
+        spec = check_metrics(spec)
     except SpecError as exc:
         raise MetricsError(f"metrics: {exc.message}") from None
+    if from_log and spec["signal"] and not spec["labels"]["unit"]:
+        spec["labels"]["unit"] = signal_unit(h5_path, spec["signal"])
+    return spec
+
+
+def signal_unit(h5_path: str, ref: str) -> str:
+    """The unit the log records for signal ``ref`` (as the metrics and plots sections name it:
+    ``block.port``, ``block.port[k]``): the log entry's or the port's (docs/diagram-format.md,
+    "Logging"); '' when it records none or lacks the signal (its reader reports that)."""
+    try:
+        name, _col = parse_signal(ref)
+        with open_log(h5_path) as log:
+            return log.info(name).unit
+    except (MetricsError, MissingSignal):
+        return ""
 
 
 def load_plots(h5_path: str) -> dict[str, Any]:

@@ -228,7 +228,9 @@ PLOT_VIEW_KEYS = ("description", "height", "panels")
 PANEL_KEYS = ("signals", "ylabel", "scale", "legend", "tracking", "right")
 AXIS_KEYS = ("signals", "ylabel", "scale")
 LINE_KEYS = ("signal", "label", "color", "width")
-_LEGENDS = ("best", "upper right", "upper left", "lower left", "lower right", "right", "center left",
+#: Where a panel's legend goes: ``above`` the axes (the default) or ``beside`` them, outside the
+#: data, or inside at a matplotlib location.
+_LEGENDS = ("above", "beside", "best", "upper right", "upper left", "lower left", "lower right", "right", "center left",
             "center right", "lower center", "upper center", "center")
 
 
@@ -272,8 +274,8 @@ def check_plots(raw: Any) -> dict[str, dict[str, Any]]:
     """Check a ``plots`` specification ({view name: view}) and fill in its defaults.
 
     A view is {description, height (inches; default 0.6 + 2.8 per panel), panels}; a panel is
-    {signals, ylabel, scale (a factor on every sample; default 1), legend (a matplotlib location;
-    default 'upper right'), tracking (draw the metrics section's reference, band and moving
+    {signals, ylabel, scale (a factor on every sample; default 1), legend ('above' the axes, the
+    default, or 'beside' them, outside the data; or a matplotlib location inside), tracking (draw the metrics section's reference, band and moving
     average; default false), right (an axis on the right: {signals, ylabel, scale})}. Each signal
     is a name or {signal, label ('{signal}' is replaced by the name), color, width}. Raises
     :class:`SpecError` for an unknown key or a bad value.
@@ -293,7 +295,7 @@ def check_plots(raw: Any) -> dict[str, dict[str, Any]]:
         for k, p in enumerate(panels_raw):
             pat = (*at, "panels", k)
             panel = _axis(p, pat, PANEL_KEYS)
-            legend = p.get("legend", "upper right")
+            legend = p.get("legend", "above")
             if legend not in _LEGENDS:
                 raise SpecError(f"'legend' must be one of {', '.join(_LEGENDS)}, got {legend!r}", (*pat, "legend"))
             tracking = p.get("tracking", False)

@@ -48,7 +48,6 @@ plots:                         # blocksim plot LOG --preset NAME
       - signals: [motor.speed, {signal: ref.y, label: reference ref.y}]
         tracking: true
         ylabel: speed [rad/s]
-        legend: lower right
       - signals: [{signal: motor/current.y, label: armature current, color: "#d62728"}]
         ylabel: armature current [A]
         right:

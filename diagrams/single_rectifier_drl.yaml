@@ -167,7 +167,6 @@ plots:                                # blocksim plot LOG --preset NAME
       - signals: [{signal: dc.udc, label: "u_dc {signal}", color: "#2ca02c", width: 0.8}]
         tracking: true
         ylabel: u_dc [V]
-        legend: lower right
   iq:
     description: the converters' q-axis currents
     height: 3.6

@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
 
 from . import outputs  # noqa: E402
 from .errors import PathError  # noqa: E402
@@ -69,15 +70,15 @@ ENVELOPE_SAMPLES_PER_COLUMN = 3
 #: pixel columns on either side, over at least THIN_PX pixels of height: a line would go up and
 #: down there every few pixels, and a fill thinner than THIN_PX would not show.
 TURNS_PER_WINDOW = 2
-TURN_WINDOW_PX = 4
+TURN_WINDOW_PX = 8
 THIN_PX = 2.0
 
 #: How the runs of an overlay differ besides colour: the first is drawn solid and thicker, the
 #: next ones dashed, dotted, dash-dotted and thinner, so that a later run never hides an earlier one.
 RUN_STYLES = ("-", "--", ":", "-.")
 RUN_WIDTHS = (1.5, 1.0, 1.0, 1.0)
-#: The opacity of the first run's envelope fill; a later run's envelope is hatched instead.
-RUN_FILL_ALPHA = (0.5, 0.35, 0.35, 0.35)
+#: The opacity of each run's envelope fill; a later run's is lighter and hatched as well.
+RUN_FILL_ALPHA = (0.55, 0.15, 0.15, 0.15)
 RUN_HATCHES = ("////", "\\\\\\\\", "xxxx")
 
 #: Where drawn things sit: the band behind the traces, the reference above them.
@@ -211,15 +212,19 @@ class _Trace:
         y0, y1 = ax.get_ylim()
         px_per_unit = ax.bbox.height / (y1 - y0) if y1 > y0 else 0.0
         window = np.ones(2 * TURN_WINDOW_PX + 1)
-        turning = np.convolve(env.turns, window, mode="same") >= TURNS_PER_WINDOW
+        # near the ends the window is cut short: the turns it holds count for a whole window
+        seen = np.convolve(np.ones(columns), window, mode="same")
+        turning = np.convolve(env.turns, window, mode="same") * window.size >= TURNS_PER_WINDOW * seen
         with np.errstate(invalid="ignore"):
             band = (env.counts >= ENVELOPE_SAMPLES_PER_COLUMN) & turning & ((env.hi - env.lo) * px_per_unit >= THIN_PX)
+        band = _close_gaps(band, 2 * TURN_WINDOW_PX) & (env.counts >= ENVELOPE_SAMPLES_PER_COLUMN)
         self.banded = band
         handles = []
         if band.any():
             # the first run's band filled, a later one's hatched: where they overlap both show
             look = dict(color=self.color, alpha=self.fill_alpha) if not self.run else \
-                dict(facecolor="none", edgecolor=self.color, hatch=RUN_HATCHES[(self.run - 1) % len(RUN_HATCHES)])
+                dict(facecolor=to_rgba(self.color, self.fill_alpha), edgecolor=self.color,
+                     hatch=RUN_HATCHES[(self.run - 1) % len(RUN_HATCHES)])
             fill = ax.fill_between(env.centres, np.where(band, env.lo, np.nan), np.where(band, env.hi, np.nan),
                                    where=band, step="mid", lw=0, zorder=self.zorder - 0.005, **look)
             fill.set_gid(f"envelope:{self.label}")
@@ -232,6 +237,20 @@ class _Trace:
             self.artists.append(line)
             handles.append(line)
         self.handle = tuple(handles) if len(handles) > 1 else handles[0]
+
+
+def _close_gaps(mask: np.ndarray, longest: int) -> np.ndarray:
+    """``mask`` with every run of False of at most ``longest`` items that has True on both sides
+    (or on one side and the end of the array there) set True: a band is not broken for a few
+    columns where the wave happens to turn less often (a whole False mask stays False)."""
+    out = mask.copy()
+    if not mask.any():
+        return out
+    edges = np.diff(np.r_[1, mask.astype(np.int8), 1])
+    for start, stop in zip(np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)):
+        if stop - start <= longest:
+            out[start:stop] = True
+    return out
 
 
 def _fit_traces(fig, traces: Sequence[_Trace]) -> None:

@@ -320,8 +320,8 @@ def _log_entry(entry: Any, loc: Location) -> tuple[str, dict[str, str | None], L
     for key in ("unit", "label"):
         value = entry.get(key)
         if value is not None and not isinstance(value, str):
-            raise DiagramError(f"the {key} of logged signal {quote(name)} must be text, got {quote(value)}"
-                               + (" (quote it: unit: '1')" if key == "unit" and isinstance(value, (int, float)) else ""),
+            hint = " (quote it: unit: '1')" if key == "unit" and isinstance(value, (int, float)) else ""
+            raise DiagramError(f"the {key} of logged signal {quote(name)} must be text, got {quote(value)}{hint}",
                                value_loc(entry, key, loc))
         if value is not None and (not value.isprintable() or len(value) > MAX_LOG_TEXT_CHARS):
             raise DiagramError(f"the {key} of logged signal {quote(name)} must be one line of at most "

@@ -31,7 +31,8 @@ from .h5log import MissingSignal, open_log
 from .metrics_spec import METRICS_DEFAULTS, SpecError, check_metrics, check_plots, signal_refs
 
 __all__ = ["MetricsError", "check_band", "overshoot", "settling_time", "moving_average", "fluctuation", "thd", "power_factor",
-           "load_spec", "signal_unit", "load_plots", "has_metrics", "read_signals", "parse_signal", "signal_refs", "compute",
+           "load_spec", "signal_unit", "load_plots", "has_metrics", "read_signals", "parse_signal", "signal_refs",
+           "compute",
            "format_table", "to_jsonable", "DEFAULTS"]
 
 #: Defaults of the optional keys of the ``metrics`` attribute (:data:`blocksim.metrics_spec.METRICS_DEFAULTS`).

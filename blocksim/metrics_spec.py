@@ -275,8 +275,9 @@ def check_plots(raw: Any) -> dict[str, dict[str, Any]]:
 
     A view is {description, height (inches; default 0.6 + 2.8 per panel), panels}; a panel is
     {signals, ylabel, scale (a factor on every sample; default 1), legend ('above' the axes, the
-    default, or 'beside' them, outside the data; or a matplotlib location inside), tracking (draw the metrics section's reference, band and moving
-    average; default false), right (an axis on the right: {signals, ylabel, scale})}. Each signal
+    default, or 'beside' them, outside the data; or a matplotlib location inside), tracking (draw
+    the metrics section's reference, band and moving average; default false), right (an axis on
+    the right: {signals, ylabel, scale})}. Each signal
     is a name or {signal, label ('{signal}' is replaced by the name), color, width}. Raises
     :class:`SpecError` for an unknown key or a bad value.
     """

@@ -23,7 +23,7 @@ from . import outputs  # noqa: E402
 from .errors import PathError  # noqa: E402
 from .h5log import SignalInfo, open_log, text_attr  # noqa: E402
 from .metrics import MetricsError, has_metrics, load_plots, load_spec, moving_average, read_signals  # noqa: E402
-from .metrics_spec import SpecError, parse_signal, view_signals  # noqa: E402
+from .metrics_spec import LABEL_DEFAULTS, SpecError, parse_signal, view_signals  # noqa: E402
 
 #: The figure formats a waveform plot may be written in (matplotlib's), by extension.
 FIGURE_FORMATS: tuple[str, ...] = tuple(sorted(FigureCanvasBase.get_supported_filetypes()))
@@ -62,31 +62,27 @@ def save_figure(fig, path: str, inputs: Iterable[str | tuple[str, str]] = (), cr
 FIGURE_WIDTH_IN = 9.0
 FIGURE_DPI = 110
 
-#: A pixel column holding at least this many samples is drawn as its min/max envelope: a line
-#: through them would be drawn up and down inside that one column and fill it solid.
+#: Where a dense waveform is drawn as the min/max of each pixel column instead of a line (see
+#: _Trace): columns of at least ENVELOPE_SAMPLES_PER_COLUMN samples, where the signal turns (a
+#: local min or max) at least TURNS_PER_WINDOW times within TURN_WINDOW_PX columns on either side
+#: (a line would go up and down every few pixels there and fill them solid), and whose samples
+#: span THIN_PX pixels or more (a thinner fill would not show: the line is drawn instead).
 ENVELOPE_SAMPLES_PER_COLUMN = 3
-
-#: ... and where the signal turns (a local min or max) at least this often within TURN_WINDOW_PX
-#: pixel columns on either side, over at least THIN_PX pixels of height: a line would go up and
-#: down there every few pixels, and a fill thinner than THIN_PX would not show.
 TURNS_PER_WINDOW = 2
 TURN_WINDOW_PX = 8
 THIN_PX = 2.0
 
 #: How the runs of an overlay differ besides colour: the first is drawn solid and thicker, the
-#: next ones dashed, dotted, dash-dotted and thinner, so that a later run never hides an earlier one.
+#: next ones dashed, dotted, dash-dotted and thinner on top of it, so that none hides another.
 RUN_STYLES = ("-", "--", ":", "-.")
 RUN_WIDTHS = (1.5, 1.0, 1.0, 1.0)
-#: The opacity of each run's envelope fill; a later run's is lighter and hatched as well.
+#: The opacity of each run's envelope fill; a later run's is lighter and hatched (RUN_HATCHES),
+#: so that the first run's band shows through it.
 RUN_FILL_ALPHA = (0.55, 0.15, 0.15, 0.15)
 RUN_HATCHES = ("////", "\\\\\\\\", "xxxx")
 
 #: Where drawn things sit: the band behind the traces, the reference above them.
 Z_BAND, Z_TRACE, Z_REFERENCE = 0.5, 2.0, 5.0
-
-#: Legend placements outside the data (a panel's ``legend``; docs/metrics.md); any other value is
-#: a matplotlib location inside the axes.
-OUTSIDE_LEGENDS = ("above", "beside")
 
 #: The longest line of a title (9-point text across a 9-inch figure).
 TITLE_CHARS = 150
@@ -194,7 +190,7 @@ class _Trace:
 
     def fit(self) -> None:
         ax = self.ax
-        columns = max(int(round(ax.bbox.width)), 1)
+        columns = self.columns()
         key = (columns, tuple(ax.get_ylim()), round(ax.bbox.height))
         if key == self.fitted_for:
             return
@@ -215,9 +211,10 @@ class _Trace:
         # near the ends the window is cut short: the turns it holds count for a whole window
         seen = np.convolve(np.ones(columns), window, mode="same")
         turning = np.convolve(env.turns, window, mode="same") * window.size >= TURNS_PER_WINDOW * seen
+        dense = env.counts >= ENVELOPE_SAMPLES_PER_COLUMN
         with np.errstate(invalid="ignore"):
-            band = (env.counts >= ENVELOPE_SAMPLES_PER_COLUMN) & turning & ((env.hi - env.lo) * px_per_unit >= THIN_PX)
-        band = _close_gaps(band, 2 * TURN_WINDOW_PX) & (env.counts >= ENVELOPE_SAMPLES_PER_COLUMN)
+            band = dense & turning & ((env.hi - env.lo) * px_per_unit >= THIN_PX)
+        band = _close_gaps(band, 2 * TURN_WINDOW_PX) & dense
         self.banded = band
         handles = []
         if band.any():
@@ -237,6 +234,14 @@ class _Trace:
             self.artists.append(line)
             handles.append(line)
         self.handle = tuple(handles) if len(handles) > 1 else handles[0]
+
+
+    def columns(self) -> int:
+        """The pixel columns the trace's time span covers on its axes (as the x limits are now)."""
+        x0, x1 = self.ax.get_xlim()
+        span = float(self.t[-1] - self.t[0]) if self.t.size > 1 else 0.0
+        share = span / (x1 - x0) if x1 > x0 and span > 0 else 1.0
+        return max(int(round(self.ax.bbox.width * min(share, 1.0))), 1)
 
 
 def _close_gaps(mask: np.ndarray, longest: int) -> np.ndarray:
@@ -344,6 +349,8 @@ def _read_signal(log, text: str) -> tuple[SignalInfo, list[tuple[str, np.ndarray
         name, col = text.replace(".", "/"), None     # not a signal name: the log reports it missing
     data = log.read(name, shown=text)
     info = log.info(name, shown=text)
+    if data.ndim == 2 and data.shape[1] == 0:
+        raise KeyError(f"signal '{text}' has no elements (width 0)")
     if data.ndim == 1:
         if col not in (None, 0):
             raise KeyError(f"signal '{text}': element {col} is out of range (width 1)")
@@ -559,8 +566,8 @@ def preset_figure(logs: Sequence[str], preset: str, start: float | None = None, 
     _mark_disturbances(axes, spec, t0, t1)
     _fit_traces(fig, traces)
     for ax, mine, extra, where in legends:
-        _legend(ax, [tr.handle for tr in mine] + [h for h, _ in extra], [tr.label for tr in mine] + [l for _, l in extra],
-                where)
+        _legend(ax, [tr.handle for tr in mine] + [h for h, _ in extra],
+                [tr.label for tr in mine] + [text for _, text in extra], where)
     _title(fig, [(r[1], r[4], r[5]) for r in runs], title)
     _fit_traces(fig, traces)
     return fig
@@ -627,16 +634,18 @@ def compare_figure(rows: Sequence[dict[str, Any]], title: str = ""):
         ref_line = a1.axhline(ref, color="k", lw=1.0, ls="--", zorder=Z_REFERENCE)
         span = a1.axhspan(ref * (1 - band), ref * (1 + band), color="0.85", alpha=0.6, lw=0, zorder=Z_BAND)
         ref_label = f"{lab['reference']} = {ref:g}{unit}"
-    a1.set_ylabel(f"{lab['signal']} [{lab['unit']}]" if lab["unit"] else lab["signal"])
+    # the section's name for the signal, else (labels without 'signal') the log's label of it
+    shown = lab["signal"] if lab["signal"] != LABEL_DEFAULTS["signal"] else \
+        getattr(_infos(rows[0]["h5"], [first["signal"]]).get(first["signal"]), "label", lab["signal"])
+    a1.set_ylabel(f"{shown} [{lab['unit']}]" if lab["unit"] else shown)
     a1.grid(True, alpha=0.3)
     if a2 is not None:
         a2.set_ylabel(f"{current} current" + (f" [{current_info.unit}]" if current_info and current_info.unit else ""))
         a2.grid(True, alpha=0.3)
-        a2.set_title("the last three fundamental cycles", fontsize=8, loc="right")
     for ax in axes:
-        ax.set_xlabel("time [s]")
-    a1.set_xlim(min(float(tr.t[0]) for tr in traces if tr.ax is a1), max(float(tr.t[-1]) for tr in traces
-                                                                        if tr.ax is a1))
+        _set_time_axis([ax], [tr.t for tr in traces if tr.ax is ax])
+    if a2 is not None:
+        a2.set_xlabel("time [s] (the last three fundamental cycles)")
     _fit_traces(fig, traces)
     top = [tr for tr in traces if tr.ax is a1]
     _legend(a1, [tr.handle for tr in top] + [ref_line, span],

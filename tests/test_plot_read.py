@@ -219,3 +219,15 @@ def test_compare_tells_the_runs_apart_and_names_the_band(logs):
     assert labels == ["a", "b (kick.step_time=0.8)", "r (kick.y)", "±2 % band"]
     assert ax.get_legend().get_window_extent().y0 >= ax.bbox.y1 - 1
     plotting.plt.close(fig)
+
+
+def test_a_preset_overlay_needs_the_view_in_every_log(logs, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(logs / "a.h5", "a.h5")
+    shutil.copy(logs / "b.h5", "noview.h5")
+    with h5py.File("noview.h5", "r+") as fh:
+        fh.attrs["plots"] = "{}"                     # a log whose diagram declares no plot view
+    assert cli.main(["plot", "a.h5", "noview.h5", "--preset", "v", "-o", "x.png"]) == 2
+    assert capsys.readouterr().err == ("a.h5: error: noview.h5 declares no plot view 'v': an overlay draws the view "
+                                       "of a.h5 over logs that declare it too\n")
+    assert not (tmp_path / "x.png").exists()

@@ -6,7 +6,7 @@ table), followed by ``blocksim metrics --segments`` and the ``grid`` and ``iq`` 
 The page's text before the per-scenario sections is ``docs/results-pi.intro.md``; the summary
 table and the sections are generated.
 Run: ``.venv/bin/python -m scripts.results_pi [--diagram diagrams/dual_rectifier_pi.yaml]
-[--scenarios NAME ...]`` (about 3 minutes on 2 cores, most of it compiling).
+[--scenarios NAME ...]`` (about 1 minute on an idle 2-core machine: one compile for every scenario, most of the rest plotting).
 """
 from __future__ import annotations
 

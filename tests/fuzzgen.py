@@ -49,6 +49,7 @@ if __name__ == "__main__":      # the catalogue: this checkout's blocksim, whate
     sys.path.insert(0, str(ROOT))
 
 from blocksim.registry import all_types  # noqa: E402
+from blocksim.testing import without_compile_notes  # noqa: E402
 
 # =================================================================================================
 # Mutations of diagram data (shared with tests/test_fuzz.py)
@@ -1226,7 +1227,8 @@ def verdict(out: Outcome, verb: str, *, allow_mismatch: bool = False, may_run: b
             return Failure("status", f"{verb}: exit status 1 ({raised}); stderr: {out.stderr.strip()[-300:]}")
     elif status not in (0, 2):
         return Failure("status", f"{verb}: exit status {status}; stderr: {out.stderr.strip()[-300:]}")
-    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    # a "NAME: compiling (why)" line depends on the cache, not on the input: not judged
+    lines = [line for line in without_compile_notes(out.stderr).splitlines() if line.strip()]
     if status:
         if not lines and not (status == 1 and "MISMATCH" in out.stdout):
             return Failure("shape", f"{verb}: exit status {status} and nothing on stderr")

@@ -20,6 +20,7 @@ import pytest
 
 import blocksim
 import cli
+from blocksim.testing import without_compile_notes
 
 ROOT = Path(__file__).resolve().parents[1]
 RC = ROOT / "tests" / "diagrams" / "rc_step.yaml"
@@ -266,7 +267,7 @@ def test_a_closed_output_pipe_exits_141_silently(tmp_path, verb, unbuffered):
     proc.stdout.close()
     err = proc.stderr.read()
     assert proc.wait(timeout=300) == 141
-    assert err == b""
+    assert without_compile_notes(err.decode()) == ""     # stderr: at most why it compiled
     if verb == "run":                              # the log was written before the summary
         with h5py.File(tmp_path / "rc.h5", "r") as fh:
             assert fh["time"].shape == (101,) and bool(fh.attrs["complete"])

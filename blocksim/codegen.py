@@ -682,6 +682,14 @@ class _Gen:
             "    for b in prange(mem.shape[0]):",
             "        rows[b] = chunk(k0, n, dt, mem[b], log[b], log_on, dec)",
             "    return",
+            "",
+            "",
+            "@njit(cache=True, parallel=True, error_model='numpy')",
+            "def advance_batch(k0s, n, dt, mem, no_log):",
+            "    # each member from its own step, without logging (blocksim.batch.Batch)",
+            "    for b in prange(mem.shape[0]):",
+            "        chunk(k0s[b], n, dt, mem[b], no_log, False, 1)",
+            "    return",
         ]
         o = self.off
         head = [

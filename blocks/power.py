@@ -315,7 +315,7 @@ class SPWM(Block):
     params = {
         "f_carrier_hz": Param("float", 250.0, unit="Hz", min=0.0, doc="carrier frequency"),
         "shift_deg": Param("float", 0.0, unit="deg", doc="carrier phase shift, degrees of the carrier period"),
-        "mode": Param("choice", "unipolar", choices=_PWM_MODES, structural=True, doc="'unipolar' or 'bipolar'"),
+        "mode": Param("choice", "unipolar", choices=_PWM_MODES, doc="'unipolar' or 'bipolar'"),
         "interpolate": Param("bool", False,
                              doc="false: gates 0/1 from m and c at the step's start (edges on the step grid); "
                                  "true: the fraction of the step each gate is on (edges inside the step)"),

@@ -45,7 +45,7 @@ class Catenary(Block):
     params = {
         "times_s": Param("vector", [0.0], unit="s", table=True, doc="times of the voltage profile (increasing)"),
         "kv_rms": Param("vector", [27.5], unit="kV", min=0.0, table=True, doc="rms voltage at those times"),
-        "interpolation": Param("choice", "step", choices=("step", "linear"), structural=True,
+        "interpolation": Param("choice", "step", choices=("step", "linear"),
                                doc="'step' (held) or 'linear' between the profile points"),
         "f_hz": Param("float", 50.0, unit="Hz", min=0.0, doc="frequency"),
         "phase_rad": Param("float", 0.0, unit="rad", doc="phase at t = 0 (of a cosine)"),

@@ -224,3 +224,35 @@ def test_the_command_line_says_why_it_compiles(tmp_path):
         ["why: compiling (new structure: block 'prof' parameter room: 64 numbers -> 128 numbers)"]
     assert run("err.signs=-+") == ["why: compiling (new structure: block 'err' parameter 'signs': +- -> -+)"]
     assert run() == []                                                  # back to a known structure
+
+
+CHOICES = """
+blocksim: 1
+name: choices
+solver: {method: ode1, dt: 1.0e-5, stop_time: 0.02}
+blocks:
+  m:   {type: sources.Sine, params: {amplitude: 0.8, frequency_hz: 50.0}}
+  pwm: {type: power.SPWM, params: {f_carrier_hz: 1000.0, mode: unipolar}, sample_time: 1.0e-5}
+  cat: {type: supply.Catenary, params: {times_s: [0.0, 0.01, 0.02], kv_rms: [20.0, 30.0, 25.0],
+                                        interpolation: step}}
+connections:
+  - m.y -> pwm.m
+log: {signals: [pwm.gates, cat.u_rms_kv]}
+"""
+
+
+def test_choices_packed_as_numbers_switch_at_run_time():
+    """SPWM's mode and the catenary's interpolation are numbers in the parameter memory: set at
+    run time they give what a schedule compiled with them gives, and the linear profile is
+    numpy's interpolation."""
+    sim = blocksim.load_string(CHOICES).compile()
+    sim.set_params({"pwm.mode": "bipolar", "cat.interpolation": "linear"})
+    switched = sim.run(log=None)
+    fresh = blocksim.load_string(CHOICES, overrides={"pwm.mode": "bipolar", "cat.interpolation": "linear"}).compile()
+    assert fresh.digest == sim.digest
+    direct = fresh.run(log=None)
+    np.testing.assert_array_equal(switched["pwm.gates"], direct["pwm.gates"])
+    np.testing.assert_allclose(switched["cat.u_rms_kv"], np.interp(switched.time, [0.0, 0.01, 0.02],
+                                                                   [20.0, 30.0, 25.0]), rtol=0, atol=1e-9)
+    unipolar = blocksim.load_string(CHOICES).compile().run(log=None)
+    assert not np.array_equal(unipolar["pwm.gates"], switched["pwm.gates"])

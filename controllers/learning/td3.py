@@ -93,6 +93,7 @@ from torch import nn
 _TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
 CRITIC_FORMS = ("plain", "advantage")
 TARGET_Q_FORMS = ("min", "mean")
+UPDATE_IMPLS = ("plain", "lean")
 
 
 
@@ -251,6 +252,15 @@ class TD3Config:
     device: str = "cpu"
     """torch device of the networks."""
 
+    update_impl: str = "plain"
+    """How :meth:`TD3.update` computes (the same update either way): "plain", torch with
+    autograd and ``torch.optim.Adam``, the reference; "lean", the whole update in one numba call
+    on flat views of the same parameters and Adam moments (controllers/learning/td3_lean.py),
+    about 3-4x faster at the trainer's sizes (docs/training.md, "The update's speed"). "lean"
+    agrees with "plain" to float32 rounding, not bit for bit (sums in another order), so
+    "plain" stays the default and a fixed-seed run of either is reproducible with itself. "lean"
+    needs ``critic_form: plain`` and ``device: cpu``."""
+
     def __post_init__(self) -> None:
         hidden = tuple(int(h) for h in self.hidden)
         object.__setattr__(self, "hidden", hidden)
@@ -286,6 +296,12 @@ class TD3Config:
             raise ValueError(f"critic_form must be one of {CRITIC_FORMS}, got {self.critic_form!r}")
         if self.target_q not in TARGET_Q_FORMS:
             raise ValueError(f"target_q must be one of {TARGET_Q_FORMS}, got {self.target_q!r}")
+        if self.update_impl not in UPDATE_IMPLS:
+            raise ValueError(f"update_impl must be one of {UPDATE_IMPLS}, got {self.update_impl!r}")
+        if self.update_impl == "lean" and (self.critic_form != "plain" or self.device != "cpu"):
+            raise ValueError("update_impl 'lean' supports critic_form 'plain' on device 'cpu' only, "
+                             f"got critic_form {self.critic_form!r}, device {self.device!r}; "
+                             "use update_impl 'plain'")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")
@@ -507,6 +523,12 @@ class TD3:
         self._online = [*self._actor_params, *self._critic_params]
         self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
 
+        # the lean update works on these same modules and optimisers (td3_lean.LeanUpdate)
+        self._lean = None
+        if cfg.update_impl == "lean":
+            from .td3_lean import LeanUpdate
+            self._lean = LeanUpdate(self)
+
         self.explore_std = float(cfg.explore_std)
         self.smooth_std = float(cfg.smooth_std)
         self.agent_steps = 0
@@ -565,7 +587,12 @@ class TD3:
 
         Returns ``critic_loss`` (float, L_1 + L_2), ``actor_loss`` (float, NaN when the actor
         was not updated), ``actor_updated`` (bool), ``q_mean`` (mean of Q1), and ``td_abs``:
-        (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities."""
+        (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities.
+
+        With ``update_impl == "lean"`` the same update runs without autograd
+        (:class:`controllers.learning.td3_lean.LeanUpdate`)."""
+        if self._lean is not None:
+            return self._lean(batch, is_weights)
         cfg, dev = self.cfg, self.device
         obs = _as_f32(_field(batch, "obs"), dev)
         act = _as_f32(_field(batch, "action"), dev)

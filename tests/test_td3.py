@@ -129,7 +129,9 @@ def test_per_tensor_clipping_matches_clip_grad_norm_each_tensor():
 def test_update_clips_each_tensor_including_each_critic_slice(monkeypatch):
     """Huge rewards give huge gradients; the gradients handed to Adam have every tensor (each
     critic's own W and b) at norm <= 1 while the raw ones are far above."""
-    agent = TD3(3, 2, TD3Config.study().with_overrides({"batch_size": 16}))
+    # the plain update (the spy sits on Adam.step, which the lean one does not call; the lean
+    # one equals it bit for bit, tests/test_td3_lean.py)
+    agent = TD3(3, 2, TD3Config.study().with_overrides({"batch_size": 16, "update_impl": "plain"}))
     seen = {}
 
     def spy(opt, name):

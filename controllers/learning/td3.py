@@ -93,7 +93,7 @@ from torch import nn
 _TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
 CRITIC_FORMS = ("plain", "advantage")
 TARGET_Q_FORMS = ("min", "mean")
-UPDATE_IMPLS = ("plain", "lean")
+UPDATE_IMPLS = ("auto", "plain", "lean")
 
 
 
@@ -252,14 +252,14 @@ class TD3Config:
     device: str = "cpu"
     """torch device of the networks."""
 
-    update_impl: str = "plain"
-    """How :meth:`TD3.update` computes (the same update either way): "plain", torch with
-    autograd and ``torch.optim.Adam``, the reference; "lean", the whole update in one numba call
-    on flat views of the same parameters and Adam moments (controllers/learning/td3_lean.py),
-    about 3-4x faster at the trainer's sizes (docs/training.md, "The update's speed"). "lean"
-    agrees with "plain" to float32 rounding, not bit for bit (sums in another order), so
-    "plain" stays the default and a fixed-seed run of either is reproducible with itself. "lean"
-    needs ``critic_form: plain`` and ``device: cpu``."""
+    update_impl: str = "auto"
+    """How :meth:`TD3.update` computes the (same) update: "plain", torch autograd and
+    ``torch.optim.Adam.step``, the reference; "lean", the same tensor operations written out
+    without autograd and Adam's fused kernel called directly (controllers/learning/td3_lean.py),
+    equal to "plain" bit for bit and about 1.5x faster at the trainer's sizes (docs/training.md,
+    "The update's speed"); it needs ``critic_form: plain`` and ``device: cpu``. "auto" (default):
+    "lean" where it is supported, else "plain". Not a hyperparameter: every setting gives the
+    same numbers."""
 
     def __post_init__(self) -> None:
         hidden = tuple(int(h) for h in self.hidden)
@@ -298,13 +298,17 @@ class TD3Config:
             raise ValueError(f"target_q must be one of {TARGET_Q_FORMS}, got {self.target_q!r}")
         if self.update_impl not in UPDATE_IMPLS:
             raise ValueError(f"update_impl must be one of {UPDATE_IMPLS}, got {self.update_impl!r}")
-        if self.update_impl == "lean" and (self.critic_form != "plain" or self.device != "cpu"):
+        if self.update_impl == "lean" and not self.lean_update_supported():
             raise ValueError("update_impl 'lean' supports critic_form 'plain' on device 'cpu' only, "
                              f"got critic_form {self.critic_form!r}, device {self.device!r}; "
                              "use update_impl 'plain'")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")
+
+    def lean_update_supported(self) -> bool:
+        """Whether ``update_impl: lean`` can run this configuration (plain critics, CPU)."""
+        return self.critic_form == "plain" and self.device == "cpu"
 
     @classmethod
     def study(cls) -> "TD3Config":
@@ -524,8 +528,11 @@ class TD3:
         self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
 
         # the lean update works on these same modules and optimisers (td3_lean.LeanUpdate)
+        # update_impl: the implementation update() runs, "auto" resolved
         self._lean = None
-        if cfg.update_impl == "lean":
+        self.update_impl = cfg.update_impl if cfg.update_impl != "auto" else (
+            "lean" if cfg.lean_update_supported() else "plain")
+        if self.update_impl == "lean":
             from .td3_lean import LeanUpdate
             self._lean = LeanUpdate(self)
 
@@ -589,7 +596,7 @@ class TD3:
         was not updated), ``actor_updated`` (bool), ``q_mean`` (mean of Q1), and ``td_abs``:
         (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities.
 
-        With ``update_impl == "lean"`` the same update runs without autograd
+        With :attr:`update_impl` "lean" the same update runs without autograd
         (:class:`controllers.learning.td3_lean.LeanUpdate`)."""
         if self._lean is not None:
             return self._lean(batch, is_weights)

@@ -42,6 +42,13 @@ class LeanUpdate:
         self.critic = agent.critic
         self.critic_target = agent.critic_target
         self._coef_cache: dict[int, torch.Tensor] = {}
+        # gradients are written into these (out=), in parameters() order, so that the slices
+        # clipped one by one and the lists handed to Adam are built once, not per update
+        self.critic_grads = [torch.zeros_like(p) for p in agent._critic_params]
+        self.actor_grads = [torch.zeros_like(p) for p in agent._actor_params]
+        self._critic_clip = self._clip_plan([s for g in self.critic_grads for s in g.unbind(0)])
+        self._actor_clip = self._clip_plan(self.actor_grads)
+        self._adam_lists: dict[int, list] = {}
 
     @staticmethod
     def _linear_layers(seq: nn.Sequential) -> list[tuple[torch.Tensor, torch.Tensor, bool]]:
@@ -85,14 +92,13 @@ class LeanUpdate:
         ReLU: threshold_backward on its output."""
         weights = list(self.critic.weights)
         n = len(weights)
-        gw: list[torch.Tensor] = [None] * n   # type: ignore[list-item]
-        gb: list[torch.Tensor] = [None] * n   # type: ignore[list-item]
+        gw, gb = self.critic_grads[:n], self.critic_grads[n:]
         for i in range(n - 1, -1, -1):
-            gb[i] = grad.sum([1], keepdim=True)
-            gw[i] = outs[i].transpose(1, 2).bmm(grad)
+            torch.sum(grad, [1], keepdim=True, out=gb[i])
+            torch.bmm(outs[i].transpose(1, 2), grad, out=gw[i])
             if i > 0:
                 grad = torch.ops.aten.threshold_backward(grad.bmm(weights[i].transpose(1, 2)), outs[i], 0)
-        return gw + gb
+        return self.critic_grads
 
     @staticmethod
     def _mm_mat1_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
@@ -124,12 +130,14 @@ class LeanUpdate:
         from dL/d(action) ``grad``. F.linear = addmm(b, x, W^T): dW = (grad^T mm x) through the
         transpose, db = sum over the batch; tanh: tanh_backward; ReLU: threshold_backward."""
         layers = self.actor_layers
-        grads: list[torch.Tensor] = [None] * (2 * len(layers))   # type: ignore[list-item]
+        grads = self.actor_grads
         grad = torch.ops.aten.tanh_backward(grad, outs[-1])
         for i in range(len(layers) - 1, -1, -1):
             weight = layers[i][0]
-            grads[2 * i + 1] = grad.sum([0], keepdim=True).view(weight.shape[0])
-            grads[2 * i] = self._mm_mat2_grad(grad, outs[i], weight.t()).t()
+            torch.sum(grad, [0], keepdim=True, out=grads[2 * i + 1].view(1, -1))
+            # mm_mat2_backward's column-major case (mat2 = weight.t() always is): the weight's
+            # gradient is grad^T mm x, transposed twice
+            torch.mm(grad.t(), outs[i], out=grads[2 * i])
             if i > 0:
                 grad = torch.ops.aten.threshold_backward(self._mm_mat1_grad(grad, outs[i], weight.t()),
                                                          outs[i], 0)
@@ -138,36 +146,53 @@ class LeanUpdate:
     # -- clipping and Adam ------------------------------------------------------------------
 
     @staticmethod
-    def _clip_(grads: list[torch.Tensor], max_norm: float) -> None:
-        """td3.clip_grad_per_tensor_ with the coefficients min(1, max_norm / (norm + 1e-6))
-        computed for all tensors at once (the same float32 operations element by element)."""
-        norms = torch.stack(torch._foreach_norm(grads))
-        coefs = torch.clamp((norms + 1e-6).reciprocal() * max_norm, max=1.0)
-        torch._foreach_mul_(grads, list(coefs.unbind(0)))
+    def _clip_plan(grads: list[torch.Tensor]) -> tuple[list[torch.Tensor], torch.Tensor, list[torch.Tensor]]:
+        """(the tensors clipped one by one, a buffer for their coefficients, its elements)."""
+        coefs = torch.empty(len(grads))
+        return grads, coefs, list(coefs.unbind(0))
 
     @staticmethod
-    def _adam_step(opt: torch.optim.Adam, grads: dict[int, torch.Tensor]) -> None:
-        """``opt.step()`` for a fused Adam whose gradients are ``grads`` (by parameter id): per
-        parameter group, the state steps + 1 and one ``torch._fused_adam_`` call, with the
-        state initialised as Adam does lazily (zeros, a float32 step)."""
-        for group in opt.param_groups:
-            params = group["params"]
-            m, v, steps = [], [], []
-            for p in params:
-                state = opt.state[p]
-                if len(state) == 0:
-                    state["step"] = torch.zeros((), dtype=torch.float32, device=p.device)
-                    state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                    state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                m.append(state["exp_avg"])
-                v.append(state["exp_avg_sq"])
-                steps.append(state["step"])
+    def _clip_(plan, max_norm: float) -> None:
+        """td3.clip_grad_per_tensor_ with the coefficients min(1, max_norm / (norm + 1e-6))
+        computed for all tensors at once: the same float32 operations element by element
+        (``max_norm / t`` is ``t.reciprocal() * max_norm`` in torch)."""
+        grads, coefs, coef_list = plan
+        torch.stack(torch._foreach_norm(grads), out=coefs)
+        coefs.add_(1e-6).reciprocal_().mul_(max_norm).clamp_(max=1.0)
+        torch._foreach_mul_(grads, coef_list)
+
+    def _adam_step(self, opt: torch.optim.Adam, params: list[torch.Tensor],
+                   grads: list[torch.Tensor]) -> None:
+        """``opt.step()`` for a fused Adam whose parameter ``params[k]`` has gradient
+        ``grads[k]``: per parameter group, the state steps + 1 and one ``torch._fused_adam_``
+        call, with the state initialised as Adam does lazily (zeros, a float32 step). The
+        lists are kept while the optimiser's state tensors stay the same ones (a
+        ``load_state_dict`` replaces them)."""
+        lists = self._adam_lists.get(id(opt))
+        if lists is None or any(opt.state[g[0][0]].get("exp_avg") is not g[2][0] for g in lists if g[0]):
+            grad_of = {id(p): g for p, g in zip(params, grads)}
+            lists = []
+            for group in opt.param_groups:
+                ps, m, v, steps = list(group["params"]), [], [], []
+                for p in ps:
+                    state = opt.state[p]
+                    if len(state) == 0:
+                        state["step"] = torch.zeros((), dtype=torch.float32, device=p.device)
+                        state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                        state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                    m.append(state["exp_avg"])
+                    v.append(state["exp_avg_sq"])
+                    steps.append(state["step"])
+                lists.append((ps, [grad_of[id(p)] for p in ps], m, v, steps, group))
+            self._adam_lists[id(opt)] = lists
+        for ps, gs, m, v, steps, group in lists:
+            if not ps:
+                continue
             beta1, beta2 = group["betas"]
             torch._foreach_add_(steps, 1)
-            torch._fused_adam_(params, [grads[id(p)] for p in params], m, v, [], steps,
-                               amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
-                               weight_decay=group["weight_decay"], eps=group["eps"],
-                               maximize=False, grad_scale=None, found_inf=None)
+            torch._fused_adam_(ps, gs, m, v, [], steps, amsgrad=False, lr=group["lr"],
+                               beta1=beta1, beta2=beta2, weight_decay=group["weight_decay"],
+                               eps=group["eps"], maximize=False, grad_scale=None, found_inf=None)
 
     # -- the update -------------------------------------------------------------------------
 
@@ -215,8 +240,8 @@ class LeanUpdate:
         grad_q = (scale * (delta * 2)).unsqueeze(-1)
         critic_grads = self._twin_backward(outs, grad_q)
         if cfg.grad_clip is not None:
-            self._clip_([s for g in critic_grads for s in g.unbind(0)], cfg.grad_clip)
-        self._adam_step(agent.critic_opt, {id(p): g for p, g in zip(agent._critic_params, critic_grads)})
+            self._clip_(self._critic_clip, cfg.grad_clip)
+        self._adam_step(agent.critic_opt, agent._critic_params, critic_grads)
         agent.critic_updates += 1
 
         # delayed actor update through the updated first critic
@@ -252,8 +277,8 @@ class LeanUpdate:
                 grad_pi = grad_pi + grad_bc
             actor_grads = self._actor_backward(a_outs, grad_pi)
             if cfg.grad_clip is not None:
-                self._clip_(actor_grads, cfg.grad_clip)
-            self._adam_step(agent.actor_opt, {id(p): g for p, g in zip(agent._actor_params, actor_grads)})
+                self._clip_(self._actor_clip, cfg.grad_clip)
+            self._adam_step(agent.actor_opt, agent._actor_params, actor_grads)
             agent.actor_updates += 1
             actor_loss_value = actor_loss.item()
             if cfg.target_update_on == "policy_update":

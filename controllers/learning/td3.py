@@ -72,6 +72,12 @@ reproduces the measurement. (A figure of about 4.5 ms for plain eager PyTorch wa
 starting point; it was not measured here on the same machine, so it is no like-for-like comparison.) Adam dominates (~25 %, the
 per-tensor update of 18 tensors). ``fused=True`` Adam (the same update rule in one kernel per
 step) measured 2.60 against 2.97–3.33 ms side by side in one process, so it is used on CPU.
+
+The update written below is the reference (``update_impl: plain``). By default (``auto``) the
+same update runs as :class:`controllers.learning.td3_lean.LeanUpdate`: the same tensor
+operations without autograd and without ``Adam.step``'s Python, equal bit for bit and about
+1.5x faster at the trainer's sizes (``benchmarks/bench_update.py``, docs/training.md "The
+update's speed").
 """
 from __future__ import annotations
 
@@ -709,13 +715,16 @@ class TD3:
 # ---------------------------------------------------------------------------------------------
 
 def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_dim: int = 8,
-                act_dim: int = 2, n: int = 300, threads: int | None = 1) -> float:
-    """Median seconds per :meth:`TD3.update` on random data (study preset otherwise)."""
+                act_dim: int = 2, n: int = 300, threads: int | None = 1,
+                update_impl: str = "auto") -> float:
+    """Median seconds per :meth:`TD3.update` on random data (study preset otherwise, with the
+    given :attr:`TD3Config.update_impl`; benchmarks/bench_update.py times plain and lean side
+    by side)."""
     if threads is not None:
         torch.set_num_threads(threads)
     torch.set_flush_denormal(True)      # as the trainer does (controllers/learning/train.py)
     agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(
-        {"batch_size": batch_size, "hidden": hidden}))
+        {"batch_size": batch_size, "hidden": hidden, "update_impl": update_impl}))
     rng = np.random.default_rng(0)
     batch = {"obs": rng.standard_normal((batch_size, obs_dim)),
              "action": rng.uniform(-1, 1, (batch_size, act_dim)),
@@ -734,4 +743,6 @@ def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_d
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(f"TD3.update, batch 512, hidden (64, 32): {time_update() * 1e3:.3f} ms (median)")
+    for impl in ("plain", "lean"):
+        print(f"TD3.update ({impl}), batch 512, hidden (64, 32): "
+              f"{time_update(update_impl=impl) * 1e3:.3f} ms (median)")

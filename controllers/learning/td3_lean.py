@@ -38,9 +38,7 @@ class LeanUpdate:
     def __init__(self, agent: "_td3.TD3") -> None:
         self.agent = agent
         self.actor_layers = self._linear_layers(agent.actor)
-        self.actor_target_layers = self._linear_layers(agent.actor_target)
         self.critic = agent.critic
-        self.critic_target = agent.critic_target
         self._coef_cache: dict[int, torch.Tensor] = {}
         # gradients are written into these (out=), in parameters() order, so that the slices
         # clipped one by one and the lists handed to Adam are built once, not per update
@@ -218,10 +216,11 @@ class LeanUpdate:
         # TD target with target-policy smoothing and clipped double Q (as the plain update)
         noise = torch.randn(act.shape, generator=agent.gen).to(dev)
         noise = (noise * agent.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
-        mu_next = self._actor_forward(self.actor_target_layers, next_obs)[-1]
+        # (the target networks through their modules, exactly as the plain update: no
+        # backward needs their activations)
+        mu_next = agent.actor_target(next_obs)
         next_act = (mu_next + noise).clamp_(-1.0, 1.0)
-        x_next = torch.cat((next_obs, next_act), dim=-1).expand(2, -1, -1)
-        q_both = self._twin_forward(self.critic_target, x_next)[-1].squeeze(-1)
+        q_both = agent.critic_target(next_obs, next_act, mu_next)
         q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
         y = rew + cfg.gamma ** cfg.n_step * not_done * q_next
 

@@ -38,7 +38,11 @@ class LeanUpdate:
     def __init__(self, agent: "_td3.TD3") -> None:
         self.agent = agent
         self.actor_layers = self._linear_layers(agent.actor)
-        self.critic = agent.critic
+        # the critic's parameters as tuples: indexing its nn.ParameterLists costs about 5 us a
+        # time (a sizeable part of the update at these sizes); load_state_dict copies into these
+        # same tensors, so the tuples stay valid
+        self.critic_weights = tuple(agent.critic.weights)
+        self.critic_biases = tuple(agent.critic.biases)
         self._coef_cache: dict[int, torch.Tensor] = {}
         # gradients are written into these (out=), in parameters() order, so that the slices
         # clipped one by one and the lists handed to Adam are built once, not per update
@@ -68,13 +72,12 @@ class LeanUpdate:
             outs.append(x)
         return outs
 
-    @staticmethod
-    def _twin_forward(critic: "_td3.TwinCritic", x: torch.Tensor) -> list[torch.Tensor]:
+    def _twin_forward(self, x: torch.Tensor) -> list[torch.Tensor]:
         """TwinCritic.forward (plain form) on its (2, B, in) input; returns [input, each
         layer's output after its ReLU, the (2, B, 1) output]."""
         outs = [x]
-        last = len(critic.weights) - 1
-        for i, (w, b) in enumerate(zip(critic.weights, critic.biases)):
+        last = len(self.critic_weights) - 1
+        for i, (w, b) in enumerate(zip(self.critic_weights, self.critic_biases)):
             x = torch.baddbmm(b, x, w)
             if i < last:
                 x = torch.relu(x)
@@ -88,7 +91,7 @@ class LeanUpdate:
         (weights, then biases), from dL/d(output) ``grad`` (2, B, 1). baddbmm(b, x, w):
         db = sum over the batch (broadcast reduction), dw = x^T bmm grad, dx = grad bmm w^T;
         ReLU: threshold_backward on its output."""
-        weights = list(self.critic.weights)
+        weights = self.critic_weights
         n = len(weights)
         gw, gb = self.critic_grads[:n], self.critic_grads[n:]
         for i in range(n - 1, -1, -1):
@@ -116,7 +119,7 @@ class LeanUpdate:
         """dL/d(input) of TwinCritic.q1 (addmm(b[0], x, w[0]) per layer, ReLU between) from
         dL/dq (B, 1); the critic's own gradients are not needed (the actor loss's backward
         is restricted to the actor's parameters)."""
-        weights = list(self.critic.weights)
+        weights = self.critic_weights
         for i in range(len(weights) - 1, -1, -1):
             grad = self._mm_mat1_grad(grad, outs[i], weights[i][0])
             if i > 0:
@@ -226,7 +229,7 @@ class LeanUpdate:
 
         # critic loss 0.5 * sum_k mean_i w_i delta_k,i^2 and its gradient w.r.t. Q:
         # (0.5 / M) * w * (2 * delta), the factors in the order autograd multiplies them
-        outs = self._twin_forward(self.critic, torch.cat((obs, act), dim=-1).expand(2, -1, -1))
+        outs = self._twin_forward(torch.cat((obs, act), dim=-1).expand(2, -1, -1))
         q = outs[-1].squeeze(-1)
         delta = q - y
         sq = delta.square()
@@ -252,8 +255,8 @@ class LeanUpdate:
             pi = a_outs[-1]
             q_outs = [torch.cat((obs, pi), dim=-1)]
             x = q_outs[0]
-            last = len(self.critic.weights) - 1
-            for i, (cw, cb) in enumerate(zip(self.critic.weights, self.critic.biases)):
+            last = len(self.critic_weights) - 1
+            for i, (cw, cb) in enumerate(zip(self.critic_weights, self.critic_biases)):
                 x = torch.addmm(cb[0], x, cw[0])
                 if i < last:
                     x = torch.relu(x)

@@ -75,8 +75,8 @@ step) measured 2.60 against 2.97–3.33 ms side by side in one process, so it is
 
 The update written below is the reference (``update_impl: plain``). By default (``auto``) the
 same update runs as :class:`controllers.learning.td3_lean.LeanUpdate`: the same tensor
-operations without autograd and without ``Adam.step``'s Python, equal bit for bit and about
-1.5x faster at the trainer's sizes (``benchmarks/bench_update.py``, docs/training.md "The
+operations without autograd and without ``Adam.step``'s Python, equal bit for bit and
+1.5-1.7x faster at the trainer's sizes (``benchmarks/bench_update.py``, docs/training.md "The
 update's speed").
 """
 from __future__ import annotations
@@ -262,7 +262,7 @@ class TD3Config:
     """How :meth:`TD3.update` computes the (same) update: "plain", torch autograd and
     ``torch.optim.Adam.step``, the reference; "lean", the same tensor operations written out
     without autograd and Adam's fused kernel called directly (controllers/learning/td3_lean.py),
-    equal to "plain" bit for bit and about 1.5x faster at the trainer's sizes (docs/training.md,
+    equal to "plain" bit for bit and 1.5-1.7x faster at the trainer's sizes (docs/training.md,
     "The update's speed"); it needs ``critic_form: plain`` and ``device: cpu``. "auto" (default):
     "lean" where it is supported, else "plain". Not a hyperparameter: every setting gives the
     same numbers."""

@@ -1,7 +1,7 @@
 """The lean TD3 update (``update_impl: lean``): :meth:`TD3.update` without autograd.
 
 Why: at the trainer's sizes (batch 512, obs 9, act 3, 64-32 critics, a linear or 64-32 actor)
-the matrix products of one update take about a third of its time; the rest is framework work
+the matrix products of one update take a third to a half of its time; the rest is framework work
 around them: autograd recording the forward graph and running its engine backward, the
 optimiser's Python ``step`` (parameter grouping, state look-ups) and ``zero_grad``, and the
 per-tensor clipping coefficient computed tensor by tensor. Here the same update is written out
@@ -11,7 +11,8 @@ same operand order and memory layout), the clipping coefficients for all tensors
 one vector, and ``torch._fused_adam_`` called directly on the optimisers' own parameter groups
 and state, which is what ``torch.optim.Adam(fused=True).step`` calls. Hence the result is the
 plain update's bit for bit (tests/test_td3_lean.py checks losses, parameters, targets and Adam
-state for equality after many updates), in about half the time.
+state for equality after many updates), in 1/1.5 to 1/1.7 of the time
+(benchmarks/bench_update.py; docs/training.md, "The update's speed").
 
 Nothing is copied: the lean update reads and writes the agent's own parameters and optimiser
 state, so acting, the exported policy, ``soft_update`` and checkpoints are those of the plain
@@ -33,7 +34,8 @@ from . import td3 as _td3
 
 class LeanUpdate:
     """The update of one :class:`~controllers.learning.td3.TD3` agent, bound to its networks
-    and optimisers (built once by the agent; holds no state of its own)."""
+    and optimisers (built once by the agent). It holds no training state of its own, only
+    scratch: gradient buffers and lists of the optimisers' state tensors."""
 
     def __init__(self, agent: "_td3.TD3") -> None:
         self.agent = agent
@@ -108,13 +110,6 @@ class LeanUpdate:
             return mat2.mm(grad.t()).t()
         return grad.mm(mat2.t())
 
-    @staticmethod
-    def _mm_mat2_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
-        """addmm's gradient for mat2 (torch's mm_mat2_backward, including its column-major case)."""
-        if mat2.stride(0) == 1 and mat2.stride(1) == mat2.shape[0]:
-            return grad.t().mm(mat1).t()
-        return mat1.t().mm(grad)
-
     def _q1_input_grad(self, outs: list[torch.Tensor], grad: torch.Tensor) -> torch.Tensor:
         """dL/d(input) of TwinCritic.q1 (addmm(b[0], x, w[0]) per layer, ReLU between) from
         dL/dq (B, 1); the critic's own gradients are not needed (the actor loss's backward
@@ -136,8 +131,8 @@ class LeanUpdate:
         for i in range(len(layers) - 1, -1, -1):
             weight = layers[i][0]
             torch.sum(grad, [0], keepdim=True, out=grads[2 * i + 1].view(1, -1))
-            # mm_mat2_backward's column-major case (mat2 = weight.t() always is): the weight's
-            # gradient is grad^T mm x, transposed twice
+            # torch's mm_mat2_backward takes its column-major branch here (mat2 = weight.t()
+            # always is column-major): grad^T mm x, transposed back by t()'s backward
             torch.mm(grad.t(), outs[i], out=grads[2 * i])
             if i > 0:
                 grad = torch.ops.aten.threshold_backward(self._mm_mat1_grad(grad, outs[i], weight.t()),
@@ -206,6 +201,7 @@ class LeanUpdate:
 
     @torch.no_grad()
     def __call__(self, batch: Any, is_weights: np.ndarray | None) -> dict[str, Any]:
+        """One update: arguments, effects and the returned dict as :meth:`TD3.update`."""
         agent = self.agent
         cfg, dev = agent.cfg, agent.device
         f32, field = _td3._as_f32, _td3._field

@@ -305,7 +305,8 @@ class TD3Config:
         if self.update_impl not in UPDATE_IMPLS:
             raise ValueError(f"update_impl must be one of {UPDATE_IMPLS}, got {self.update_impl!r}")
         if self.update_impl == "lean" and not self.lean_update_supported():
-            raise ValueError("update_impl 'lean' supports critic_form 'plain' on device 'cpu' only, "
+            raise ValueError("update_impl 'lean' supports critic_form 'plain' on device 'cpu' only "
+                             "(with a torch that has torch._fused_adam_), "
                              f"got critic_form {self.critic_form!r}, device {self.device!r}; "
                              "use update_impl 'plain'")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
@@ -313,8 +314,9 @@ class TD3Config:
                              f"got {self.target_update_on!r}")
 
     def lean_update_supported(self) -> bool:
-        """Whether ``update_impl: lean`` can run this configuration (plain critics, CPU)."""
-        return self.critic_form == "plain" and self.device == "cpu"
+        """Whether ``update_impl: lean`` can run this configuration (plain critics, CPU, and a
+        torch with the fused Adam kernel that ``Adam(fused=True)`` on the CPU uses)."""
+        return self.critic_form == "plain" and self.device == "cpu" and hasattr(torch, "_fused_adam_")
 
     @classmethod
     def study(cls) -> "TD3Config":

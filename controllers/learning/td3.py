@@ -72,6 +72,12 @@ reproduces the measurement. (A figure of about 4.5 ms for plain eager PyTorch wa
 starting point; it was not measured here on the same machine, so it is no like-for-like comparison.) Adam dominates (~25 %, the
 per-tensor update of 18 tensors). ``fused=True`` Adam (the same update rule in one kernel per
 step) measured 2.60 against 2.97–3.33 ms side by side in one process, so it is used on CPU.
+
+The update written below is the reference (``update_impl: plain``). By default (``auto``) the
+same update runs as :class:`controllers.learning.td3_lean.LeanUpdate`: the same tensor
+operations without autograd and without ``Adam.step``'s Python, equal bit for bit and
+1.5-1.7x faster at the trainer's sizes (``benchmarks/bench_update.py``, docs/training.md "The
+update's speed").
 """
 from __future__ import annotations
 
@@ -93,6 +99,7 @@ from torch import nn
 _TARGET_UPDATE_MODES = ("agent_steps", "policy_update")
 CRITIC_FORMS = ("plain", "advantage")
 TARGET_Q_FORMS = ("min", "mean")
+UPDATE_IMPLS = ("auto", "plain", "lean")
 
 
 
@@ -251,6 +258,15 @@ class TD3Config:
     device: str = "cpu"
     """torch device of the networks."""
 
+    update_impl: str = "auto"
+    """How :meth:`TD3.update` computes the (same) update: "plain", torch autograd and
+    ``torch.optim.Adam.step``, the reference; "lean", the same tensor operations written out
+    without autograd and Adam's fused kernel called directly (controllers/learning/td3_lean.py),
+    equal to "plain" bit for bit and 1.5-1.7x faster at the trainer's sizes (docs/training.md,
+    "The update's speed"); it needs ``critic_form: plain`` and ``device: cpu``. "auto" (default):
+    "lean" where it is supported, else "plain". Not a hyperparameter: every setting gives the
+    same numbers."""
+
     def __post_init__(self) -> None:
         hidden = tuple(int(h) for h in self.hidden)
         object.__setattr__(self, "hidden", hidden)
@@ -286,9 +302,21 @@ class TD3Config:
             raise ValueError(f"critic_form must be one of {CRITIC_FORMS}, got {self.critic_form!r}")
         if self.target_q not in TARGET_Q_FORMS:
             raise ValueError(f"target_q must be one of {TARGET_Q_FORMS}, got {self.target_q!r}")
+        if self.update_impl not in UPDATE_IMPLS:
+            raise ValueError(f"update_impl must be one of {UPDATE_IMPLS}, got {self.update_impl!r}")
+        if self.update_impl == "lean" and not self.lean_update_supported():
+            raise ValueError("update_impl 'lean' supports critic_form 'plain' on device 'cpu' only "
+                             "(with a torch that has torch._fused_adam_), "
+                             f"got critic_form {self.critic_form!r}, device {self.device!r}; "
+                             "use update_impl 'plain'")
         if self.target_update_on not in _TARGET_UPDATE_MODES:
             raise ValueError(f"target_update_on must be one of {_TARGET_UPDATE_MODES}, "
                              f"got {self.target_update_on!r}")
+
+    def lean_update_supported(self) -> bool:
+        """Whether ``update_impl: lean`` can run this configuration (plain critics, CPU, and a
+        torch with the fused Adam kernel that ``Adam(fused=True)`` on the CPU uses)."""
+        return self.critic_form == "plain" and self.device == "cpu" and hasattr(torch, "_fused_adam_")
 
     @classmethod
     def study(cls) -> "TD3Config":
@@ -507,6 +535,15 @@ class TD3:
         self._online = [*self._actor_params, *self._critic_params]
         self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
 
+        # the lean update works on these same modules and optimisers (td3_lean.LeanUpdate)
+        # update_impl: the implementation update() runs, "auto" resolved
+        self._lean = None
+        self.update_impl = cfg.update_impl if cfg.update_impl != "auto" else (
+            "lean" if cfg.lean_update_supported() else "plain")
+        if self.update_impl == "lean":
+            from .td3_lean import LeanUpdate
+            self._lean = LeanUpdate(self)
+
         self.explore_std = float(cfg.explore_std)
         self.smooth_std = float(cfg.smooth_std)
         self.agent_steps = 0
@@ -565,7 +602,12 @@ class TD3:
 
         Returns ``critic_loss`` (float, L_1 + L_2), ``actor_loss`` (float, NaN when the actor
         was not updated), ``actor_updated`` (bool), ``q_mean`` (mean of Q1), and ``td_abs``:
-        (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities."""
+        (M,) float32 numpy array of ``max(|delta_1|, |delta_2|)``, the new priorities.
+
+        With :attr:`update_impl` "lean" the same update runs without autograd
+        (:class:`controllers.learning.td3_lean.LeanUpdate`)."""
+        if self._lean is not None:
+            return self._lean(batch, is_weights)
         cfg, dev = self.cfg, self.device
         obs = _as_f32(_field(batch, "obs"), dev)
         act = _as_f32(_field(batch, "action"), dev)
@@ -675,13 +717,16 @@ class TD3:
 # ---------------------------------------------------------------------------------------------
 
 def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_dim: int = 8,
-                act_dim: int = 2, n: int = 300, threads: int | None = 1) -> float:
-    """Median seconds per :meth:`TD3.update` on random data (study preset otherwise)."""
+                act_dim: int = 2, n: int = 300, threads: int | None = 1,
+                update_impl: str = "auto") -> float:
+    """Median seconds per :meth:`TD3.update` on random data (study preset otherwise, with the
+    given :attr:`TD3Config.update_impl`; benchmarks/bench_update.py times plain and lean side
+    by side)."""
     if threads is not None:
         torch.set_num_threads(threads)
     torch.set_flush_denormal(True)      # as the trainer does (controllers/learning/train.py)
     agent = TD3(obs_dim, act_dim, TD3Config.study().with_overrides(
-        {"batch_size": batch_size, "hidden": hidden}))
+        {"batch_size": batch_size, "hidden": hidden, "update_impl": update_impl}))
     rng = np.random.default_rng(0)
     batch = {"obs": rng.standard_normal((batch_size, obs_dim)),
              "action": rng.uniform(-1, 1, (batch_size, act_dim)),
@@ -700,4 +745,6 @@ def time_update(batch_size: int = 512, hidden: tuple[int, ...] = (64, 32), obs_d
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(f"TD3.update, batch 512, hidden (64, 32): {time_update() * 1e3:.3f} ms (median)")
+    for impl in ("plain", "lean"):
+        print(f"TD3.update ({impl}), batch 512, hidden (64, 32): "
+              f"{time_update(update_impl=impl) * 1e3:.3f} ms (median)")

@@ -251,6 +251,11 @@ class TD3Config:
     device: str = "cpu"
     """torch device of the networks."""
 
+    actor_out_scale: float = 1.0
+    """Factor on the actor's last layer weights at initialisation (1: plain Glorot). A small
+    value (the scratch preset's 0.1) starts the policy near a = 0, away from tanh's saturation
+    (docs/training.md, "Training settings that fit the plant")."""
+
     def __post_init__(self) -> None:
         hidden = tuple(int(h) for h in self.hidden)
         object.__setattr__(self, "hidden", hidden)
@@ -277,6 +282,7 @@ class TD3Config:
             "updates_per_step": self.updates_per_step >= 0, "actor_starts": self.actor_starts >= 0,
             "bc_alpha": self.bc_alpha is None or self.bc_alpha > 0, "n_step": self.n_step >= 1,
             "explore_correlation": 0.0 <= self.explore_correlation < 1.0,
+            "actor_out_scale": self.actor_out_scale > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -350,9 +356,9 @@ def _glorot_(weight: torch.Tensor, fan_in: int, fan_out: int, gen: torch.Generat
 
 
 def make_actor(obs_dim: int, act_dim: int, hidden: tuple[int, ...],
-               gen: torch.Generator) -> nn.Sequential:
+               gen: torch.Generator, out_scale: float = 1.0) -> nn.Sequential:
     """Actor MLP ``obs -> [Linear, ReLU]* -> Linear -> Tanh`` (actions in [-1, 1]), Glorot-uniform
-    weights and zero biases. An ``nn.Sequential``, so
+    weights (the last layer's times ``out_scale``) and zero biases. An ``nn.Sequential``, so
     :func:`controllers.learning.torch_policy.from_torch` exports it as-is."""
     sizes = (obs_dim, *hidden, act_dim)
     layers: list[nn.Module] = []
@@ -360,6 +366,9 @@ def make_actor(obs_dim: int, act_dim: int, hidden: tuple[int, ...],
         lin = nn.Linear(n_in, n_out)
         _glorot_(lin.weight, n_in, n_out, gen)
         nn.init.zeros_(lin.bias)
+        if i == len(sizes) - 2 and out_scale != 1.0:
+            with torch.no_grad():
+                lin.weight.mul_(out_scale)
         layers += [lin, nn.ReLU() if i < len(sizes) - 2 else nn.Tanh()]
     return nn.Sequential(*layers)
 
@@ -480,7 +489,8 @@ class TD3:
         self.np_rng = np.random.default_rng(cfg.seed)
 
         actor_hidden = cfg.hidden if cfg.actor_hidden is None else cfg.actor_hidden
-        self.actor = make_actor(self.obs_dim, self.act_dim, actor_hidden, self.gen).to(self.device)
+        self.actor = make_actor(self.obs_dim, self.act_dim, actor_hidden, self.gen,
+                                cfg.actor_out_scale).to(self.device)
         self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, self.gen,
                                  cfg.critic_form).to(self.device)
         self.actor_target = make_actor(self.obs_dim, self.act_dim, actor_hidden,

@@ -52,7 +52,7 @@ from blocksim.errors import DiagramError, Location
 from blocksim.scenarios import draw_scenario, find_scenario
 from blocksim.yamlio import key_loc, load_yaml_file, value_loc
 
-from controllers.runtime.agent import agent_views
+from controllers.runtime.agent import POLICY_ACTION_REPEAT, POLICY_OBS_CLIP, agent_views, clip_observation
 from controllers.runtime.policy import POLICY_FILE, Policy, pack
 
 from .replay import PrioritizedReplay, beta_schedule, tree_update_batch
@@ -60,8 +60,53 @@ from .td3 import TD3, TD3Config
 from .torch_policy import from_torch
 
 TRAINING_KEYS = ("agent", "scenario", "episodes", "preset", "config", "prioritized", "per", "chunk_agent_steps",
-                 "reward_scale", "terminate", "terminal_reward", "init_linear",
-                 "obs_names", "obs_mean", "obs_std", "action_names", "action_scale", "action_offset")
+                 "reward_scale", "terminate", "terminal_reward", "reward_bound", "init_linear",
+                 "obs_names", "obs_mean", "obs_std", "obs_norm", "obs_clip", "action_names", "action_scale",
+                 "action_offset", "decision_period_s", "warmup_decisions")
+PRESETS = ("study", "authors", "scratch")
+OBS_NORMS = ("fixed", "warmup")
+
+#: The scratch preset's TD3 values (``preset: scratch``, what ``blocksim train --from-scratch``
+#: uses): Stable-Baselines3's TD3 as the independent probe ran it (/work/shared/rl-probe.md:
+#: the one setting that kept improving from random weights), every field that differs from
+#: the study's named (docs/training.md, "The scratch preset").
+SCRATCH_TD3: dict[str, Any] = {
+    "hidden": (128, 128), "actor_lr": 1e-3, "critic_lr": 1e-3, "grad_clip": None, "weight_decay": 0.0,
+    "gamma": 0.98, "tau": 0.005, "target_update_every": 1, "target_update_on": "policy_update",
+    "policy_delay": 2, "smooth_std": 0.2, "smooth_std_decay": 0.0, "smooth_std_min": 0.0, "smooth_clip": 0.5,
+    "explore_std": 0.1, "explore_std_decay": 0.0, "explore_std_min": 0.0, "buffer_size": 1_000_000,
+    "batch_size": 256, "learning_starts": 2000, "updates_per_step": 1, "actor_out_scale": 0.1,
+}
+#: The scratch preset's training-section values: a 5 ms decision (the action held for the agent
+#: periods in it, the reward averaged), rewards x 0.01, the terminal value from the reward's
+#: bound, statistics of the observation from the random warm-up, clipped at ±5, 2,000 decisions
+#: of uniform random actions before learning, uniform replay.
+SCRATCH_TRAINING: dict[str, Any] = {
+    "decision_period_s": 5e-3, "reward_scale": 0.01, "terminal_reward": "auto", "obs_norm": "warmup",
+    "obs_clip": 5.0, "warmup_decisions": 2000, "prioritized": False,
+}
+
+
+def td3_preset(name: str) -> TD3Config:
+    """The TD3Config of a training preset: ``study``, ``authors`` (TD3Config's own) or ``scratch``
+    (the study's with :data:`SCRATCH_TD3`)."""
+    if name == "scratch":
+        return TD3Config.study().with_overrides(SCRATCH_TD3)
+    return TD3Config.preset(name)
+
+
+def terminal_value(max_abs_reward: float, reward_scale: float, gamma: float) -> float:
+    """``terminal_reward: auto``: −reward_scale · max|r| / (1 − γ), the discounted sum of the worst
+    (scaled) reward for ever. Crashing at decision k earns r_k + T and nothing after; holding on
+    earns r_k + γ V(s_(k+1)) with V >= −reward_scale · max|r| / (1 − γ); so any T at or below
+    γ times that bound leaves nothing to gain by ending the episode, and this T (one more worst
+    reward than needed) is that bound. γ is per stored transition (per decision). With n-step
+    returns the terminal value is added, discounted, where the last reward is, so the same T
+    holds."""
+    if not gamma < 1.0:
+        raise ValueError(f"terminal_reward: auto needs gamma < 1 (the bound -max|r|/(1 - gamma)), gamma is {gamma}")
+    return -reward_scale * max_abs_reward / (1.0 - gamma)
+
 PER_KEYS = ("alpha", "beta0", "eps", "beta_updates")
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_FIELDS = ("episode", "seed", "reward", "terminated", "sim_time_s", "udc_abs_error_mean_v", "udc_abs_error_max_v", "transitions",
@@ -97,14 +142,20 @@ class TrainingSpec:
     reward_scale: float = 1.0
     terminate_index: int | None = None
     terminate_limit: float = math.inf
-    terminal_reward: float = 0.0
+    terminal_reward: float | str = 0.0          # a number or "auto" (terminal_value)
+    reward_bound: float | None = None           # max |r| of the reward signal; None: the Reward block's
     init_linear: list[list[float]] | None = None
     obs_names: list[str] | None = None
     obs_mean: list[float] | float = 0.0
     obs_std: list[float] | float = 1.0
+    obs_norm: str = "fixed"                     # "fixed": obs_mean/obs_std; "warmup": estimated in the warm-up
+    obs_clip: float = 0.0                       # bound of the normalised observation (0: none)
     action_names: list[str] | None = None
     action_scale: list[float] | float = 1.0
     action_offset: list[float] | float = 0.0
+    decision_period_s: float | None = None      # None: the agent block's action_repeat
+    warmup_decisions: int = 0                   # decisions of uniform random actions before learning
+    given: list[str] = field(default_factory=list)   # the keys the section sets itself
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -130,6 +181,7 @@ class EpisodeRun:
     learn_s: float = 0.0              # wall seconds storing transitions and learning
     last_row: np.ndarray | None = None        # the previous chunk's last recorded row
     history: np.ndarray | None = None         # the rows an n-step window can still need (n_step > 1)
+    chunk_decisions: int = 0                  # decisions (recorded rows) in the last chunk
     n_step_start: int = 0                     # the next n-step window's first row in ``history``
     noise_state: np.ndarray | None = None     # the AR(1) exploration noise's state
 
@@ -189,8 +241,8 @@ def training_spec(diagram: str) -> TrainingSpec:
             raise DiagramError(f"unknown key '{key}' in training 'per' (known: {', '.join(PER_KEYS)})",
                                key_loc(per, key, top))
     preset = val("preset", "str", "study")
-    if preset not in ("study", "authors"):
-        raise DiagramError(f"training 'preset' must be 'study' or 'authors', got {preset!r}",
+    if preset not in PRESETS:
+        raise DiagramError(f"training 'preset' must be one of {', '.join(PRESETS)}, got {preset!r}",
                            value_loc(sec, "preset", top))
     for key, other in (("obs_names", "obs_std"), ("action_names", "action_scale")):
         if not isinstance(sec.get(key), list) and not isinstance(sec.get(other), list):
@@ -204,9 +256,38 @@ def training_spec(diagram: str) -> TrainingSpec:
         raise DiagramError("training 'terminate' needs 'obs' (an observation index) and 'limit' (a number)",
                            value_loc(sec, "terminate", top))
     reward_scale = val("reward_scale", "numbers", 1.0)
-    terminal_reward = val("terminal_reward", "numbers", 0.0)
-    if isinstance(reward_scale, list) or isinstance(terminal_reward, list):
-        raise DiagramError("training 'reward_scale' and 'terminal_reward' are single numbers", top)
+    if sec.get("terminal_reward") == "auto":
+        terminal_reward: float | str = "auto"
+    else:
+        terminal_reward = val("terminal_reward", "numbers", 0.0)
+        if isinstance(terminal_reward, list):
+            raise DiagramError(f"training 'terminal_reward' must be a number or 'auto', got {sec['terminal_reward']!r}",
+                               value_loc(sec, "terminal_reward", top))
+    if isinstance(reward_scale, list):
+        raise DiagramError("training 'reward_scale' is a single number", value_loc(sec, "reward_scale", top))
+
+    def single(key: str, default, low: float, low_ok: bool, what: str):
+        v = val(key, "numbers", default)
+        if v is None:
+            return None
+        if isinstance(v, list) or not math.isfinite(v) or v < low or (v == low and not low_ok):
+            raise DiagramError(f"training '{key}' must be {what}, got {sec[key]!r}", value_loc(sec, key, top))
+        return v
+
+    reward_bound = single("reward_bound", None, 0.0, False, "a number > 0 (the largest |r| of the reward signal)")
+    obs_clip = single("obs_clip", 0.0, 0.0, True, "a number >= 0 (0: no clipping)")
+    decision_period_s = single("decision_period_s", None, 0.0, False, "a duration in seconds > 0")
+    obs_norm = val("obs_norm", "str", "fixed")
+    if obs_norm not in OBS_NORMS:
+        raise DiagramError(f"training 'obs_norm' must be one of {', '.join(OBS_NORMS)}, got {obs_norm!r}",
+                           value_loc(sec, "obs_norm", top))
+    warmup = sec.get("warmup_decisions", 0)
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
+        raise DiagramError(f"training 'warmup_decisions' must be an integer >= 0, got {warmup!r}",
+                           value_loc(sec, "warmup_decisions", top))
+    if obs_norm == "warmup" and "warmup_decisions" in sec and warmup == 0:
+        raise DiagramError("training 'obs_norm: warmup' estimates the statistics over the warm-up: "
+                           "'warmup_decisions' must be > 0", value_loc(sec, "warmup_decisions", top))
     init_linear = sec.get("init_linear")
     if init_linear is not None and not (isinstance(init_linear, list) and init_linear and all(
             isinstance(r, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
@@ -214,7 +295,9 @@ def training_spec(diagram: str) -> TrainingSpec:
         raise DiagramError("training 'init_linear' must be a matrix (one row of gains per action)",
                            value_loc(sec, "init_linear", top))
     return TrainingSpec(
-        agent=agent, reward_scale=reward_scale, terminal_reward=terminal_reward,
+        agent=agent, reward_scale=reward_scale, terminal_reward=terminal_reward, reward_bound=reward_bound,
+        obs_clip=obs_clip, decision_period_s=decision_period_s, obs_norm=obs_norm, warmup_decisions=warmup,
+        given=sorted(str(k) for k in sec),
         init_linear=None if init_linear is None else [[float(v) for v in r] for r in init_linear],
         terminate_index=term.get("obs") if term else None,
         terminate_limit=float(term["limit"]) if term else math.inf,
@@ -257,9 +340,12 @@ class Trainer:
                  scenario: str | None = None, td3_overrides: dict[str, Any] | None = None,
                  overrides: dict[str, Any] | None = None, prioritized: bool | None = None,
                  reward_kind: str | None = None, from_scratch: bool = False,
-                 init_linear: Sequence[Sequence[float]] | None = None) -> None:
+                 init_linear: Sequence[Sequence[float]] | None = None, preset: str | None = None) -> None:
         """``init_linear`` replaces the training section's warm-start gains (physical units, one
-        row per action); it cannot be combined with ``from_scratch``."""
+        row per action); it cannot be combined with ``from_scratch``. ``preset`` replaces the
+        section's; ``from_scratch`` without one uses ``scratch``, whose training settings
+        (:data:`SCRATCH_TRAINING`) then replace the section's (they serve the warm start), as its
+        TD3 values replace the section's ``config``."""
         # one thread: the networks are small (64-32), so more threads add overhead, and a fixed
         # thread count keeps a run bit-reproducible
         torch.set_num_threads(1)
@@ -285,21 +371,35 @@ class Trainer:
             spec.scenario = find_scenario(scenario, os.path.dirname(self.diagram))
         if episodes is not None:
             spec.episodes = int(episodes)
+        if preset is None and from_scratch:
+            preset = "scratch"
+        if preset is not None:
+            if preset not in PRESETS:
+                raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+            spec.preset = preset
+        self.preset_keys: set[str] = set()       # the training settings the preset set
+        if spec.preset == "scratch":
+            # the preset's training settings: from scratch they replace the section's (which
+            # serve the warm start); a section that names the preset itself keeps its own keys
+            for key, value in SCRATCH_TRAINING.items():
+                if from_scratch or key not in spec.given:
+                    setattr(spec, key, value)
+                    self.preset_keys.add(key)
         if prioritized is not None:
             spec.prioritized = bool(prioritized)
         if from_scratch:
-            # the study's method: the Glorot start and the preset as it is (the section's config
-            # overrides serve the warm start; only `hidden`, the study's network sizes, is kept:
-            # a linear actor, `actor_hidden: []`, belongs to the warm start too)
+            # the Glorot start and the preset as it is (the section's config overrides serve the
+            # warm start). With the study preset (the study's method) `hidden`, the study's
+            # network sizes, is kept: a linear actor, `actor_hidden: []`, belongs to the warm start
             spec.init_linear = None
-            spec.config = {k: v for k, v in spec.config.items() if k == "hidden"}
+            spec.config = {k: v for k, v in spec.config.items() if k == "hidden" and spec.preset != "scratch"}
         if init_linear is not None:
             if from_scratch:
                 raise ValueError("init_linear and from_scratch exclude each other: from scratch ignores the warm start")
             spec.init_linear = [[float(v) for v in row] for row in init_linear]
         cfg_over = dict(spec.config)          # TD3Config makes hidden and actor_hidden tuples
         cfg_over.update(td3_overrides or {})
-        cfg = TD3Config.preset(spec.preset).with_overrides(cfg_over)
+        cfg = td3_preset(spec.preset).with_overrides(cfg_over)
         if seed is not None:
             cfg = cfg.with_overrides({"seed": int(seed)})
         self.cfg = cfg
@@ -310,6 +410,15 @@ class Trainer:
         self.td3 = TD3(self.obs_dim, self.act_dim, cfg)
         self.obs_mean = _vec(spec.obs_mean, self.obs_dim, "obs_mean")
         self.obs_std = np.maximum(_vec(spec.obs_std, self.obs_dim, "obs_std"), 1e-12)
+        self.obs_clip = float(spec.obs_clip)
+        # obs_norm: warmup: the replay holds raw observations until the warm-up's statistics
+        # are frozen (no update happens before), then they are normalised in place
+        self.obs_stats = ObsStats(self.obs_dim)
+        self.stats_frozen = spec.obs_norm == "fixed"
+        if not self.stats_frozen and spec.warmup_decisions < 1:
+            raise ValueError("training 'obs_norm: warmup' needs 'warmup_decisions' > 0 (the statistics are "
+                             "estimated over the warm-up)")
+        self.action_repeat: int | None = None       # known once the diagram is compiled
         self.action_scale = _vec(spec.action_scale, self.act_dim, "action_scale")
         self.action_offset = _vec(spec.action_offset, self.act_dim, "action_offset")
 
@@ -344,6 +453,11 @@ class Trainer:
         self.steps_per_hit = int(round(steps_per_hit))
         self.stop_time = float(self.model.solver["stop_time"])
         self.agent_steps_per_episode = int(round(self.stop_time / self.agent_period_s))
+        self._p_repeat, self._p_random_rows = views["repeat"], views["random_rows"]
+        self.action_repeat = self._decision_repeat(spec, node.block, block.loc)
+        self._p_repeat[0] = float(self.action_repeat)
+        self._save_policy(init_path)            # now with the decision step the block runs
+        self.terminal_reward = self._terminal_reward(spec, cfg, node)
 
         alpha = spec.per_alpha if spec.prioritized else 0.0     # alpha = 0: uniform sampling, IS weights 1
         self.replay = PrioritizedReplay(cfg.buffer_size, self.obs_dim, self.act_dim, alpha=alpha, eps=spec.per_eps)
@@ -352,6 +466,66 @@ class Trainer:
         self.curves: list[dict[str, Any]] = []
         self._p_policy[:] = pack(self.policy())
         self._head = 1 + 2 * self.obs_dim + 2 * self.act_dim      # the weights start after this (pack's layout)
+
+    def _decision_repeat(self, spec: TrainingSpec, block, loc: Location) -> int:
+        """Agent periods per decision: ``decision_period_s`` over the agent's period, or the
+        block's own (its ``action_repeat``, 1 by default)."""
+        if spec.decision_period_s is None:
+            return int(block.action_repeat)
+        ratio = spec.decision_period_s / self.agent_period_s
+        repeat = int(round(ratio))
+        if "decision_period_s" in self.preset_keys:
+            # the preset's 5 ms is nominal: the nearest whole number of agent periods, at least one
+            repeat = max(repeat, 1)
+        elif repeat < 1 or abs(ratio - repeat) > 1e-6:
+            raise DiagramError(f"training 'decision_period_s' = {spec.decision_period_s} s is not a multiple of the "
+                               f"agent's period {self.agent_period_s} s", Location(self.diagram))
+        given = int(block.values["action_repeat"])
+        if given and given != repeat:
+            raise DiagramError(f"block '{spec.agent}': action_repeat = {given} but training 'decision_period_s' = "
+                               f"{spec.decision_period_s} s is {repeat} agent periods", loc)
+        return repeat
+
+    def _terminal_reward(self, spec: TrainingSpec, cfg: TD3Config, node) -> float:
+        """The (scaled) terminal reward: the section's number, or for ``auto``
+        :func:`terminal_value` from the reward's bound (``reward_bound``, or the bound of the
+        ``controllers.Reward`` block that drives the agent's reward input)."""
+        if spec.terminal_reward != "auto":
+            return float(spec.terminal_reward)
+        bound = spec.reward_bound
+        if bound is None:
+            driver = node.drivers.get("reward")
+            src = self.sim._by_path[driver[0]].block if driver else None
+            if src is None or not hasattr(src, "max_abs_reward"):
+                raise DiagramError("training 'terminal_reward: auto' needs the reward's bound: the agent's reward "
+                                   "input is not driven by a controllers.Reward block; give 'reward_bound'",
+                                   Location(self.diagram))
+            bound = src.max_abs_reward(int(src.in_widths.get("e_i", 0)))
+        return terminal_value(bound, spec.reward_scale, cfg.gamma)
+
+    def normalise(self, obs: np.ndarray) -> np.ndarray:
+        """Raw observations as the replay holds them: clipped and normalised as the deployed agent
+        does (:func:`controllers.runtime.agent.clip_observation`), raw while the warm-up's
+        statistics are not yet frozen."""
+        if not self.stats_frozen:
+            return obs
+        return (clip_observation(obs, self.obs_mean, self.obs_std, self.obs_clip) - self.obs_mean) / self.obs_std
+
+    def freeze_obs_stats(self) -> None:
+        """End of the warm-up (``obs_norm: warmup``): the statistics of the observations recorded
+        in it become the policy's normalisation (a component that did not vary keeps the
+        section's std), the replay's raw observations are normalised in place, and the block
+        normalises with them from the next chunk on."""
+        mean, std = self.obs_stats.mean_std()
+        self.obs_mean = mean
+        self.obs_std = np.where(std > 1e-12, std, self.obs_std)
+        self.stats_frozen = True
+        n = self.replay.size
+        for view in (self.replay.obs, self.replay.next_obs):
+            view[:n] = self.normalise(view[:n].astype(np.float64))
+        d = self.obs_dim
+        self._p_policy[1:1 + d] = self.obs_mean
+        self._p_policy[1 + d:1 + 2 * d] = self.obs_std
 
     # -- policy ------------------------------------------------------------------------------
     def policy(self) -> Policy:
@@ -363,7 +537,9 @@ class Trainer:
                                   "training": _jsonable(self.spec.to_dict()), "seed": self.seed,
                                   "diagram": os.path.basename(self.diagram),
                                   "episodes_trained": self.episode_index,
-                                  "agent_steps": self.td3.agent_steps})
+                                  "agent_steps": self.td3.agent_steps,
+                                  **({} if self.action_repeat is None else {POLICY_ACTION_REPEAT: self.action_repeat}),
+                                  POLICY_OBS_CLIP: self.obs_clip})
 
     def _write_policy(self) -> None:
         """The actor's weights into the block's parameter vector (the normalisation and scaling in
@@ -386,7 +562,7 @@ class Trainer:
             n = min(self.spec.chunk_agent_steps, self.agent_steps_per_episode - run.agent_steps)
             valid, terminated = self.collect(run, n)
             tl = time.perf_counter()
-            self.learn(run, valid, n)
+            self.learn(run, valid, run.chunk_decisions)
             run.learn_s += time.perf_counter() - tl
             if on_chunk is not None:
                 on_chunk(n, run.transitions)
@@ -439,6 +615,12 @@ class Trainer:
         if cfg.explore_correlation > 0.0:
             xi, run.noise_state = ar1_noise(xi, cfg.explore_correlation, run.noise_state)
         self._p_noise[:n] = stds[:, None] * xi
+        # the warm-up: its decisions' noise rows are uniform random actions (the block takes them
+        # as the action, not as noise on the policy's)
+        random_rows = min(max(spec.warmup_decisions - td3.agent_steps, 0), n)
+        if random_rows:
+            self._p_noise[:random_rows] = self.rng.uniform(-1.0, 1.0, (random_rows, self.act_dim))
+        self._p_random_rows[0] = float(random_rows)
         ts = time.perf_counter()
         self.sim.advance(n * self.steps_per_hit)
         run.sim_s += time.perf_counter() - ts
@@ -446,6 +628,8 @@ class Trainer:
         rows = self._z_record[:count].copy()
         self._z_count[0] = 0.0
         run.agent_steps += n
+        # TD3's agent steps are decisions (one recorded row each; one per hit at action_repeat 1)
+        run.chunk_decisions = n if self.action_repeat == 1 else count
         terminated_at = None
         if spec.terminate_index is not None:
             bad = np.nonzero((rows[:, d + m + 1] > 0.5)
@@ -454,6 +638,9 @@ class Trainer:
                 terminated_at = int(bad[0])
                 rows = rows[:terminated_at + 1]
         run.terminated = terminated_at is not None
+        if not self.stats_frozen and random_rows:
+            warm = rows[:random_rows]
+            self.obs_stats.add(warm[warm[:, d + m + 1] > 0.5, :d])
         seq = rows if run.last_row is None else np.vstack([run.last_row[None, :], rows])
         run.last_row = rows[-1].copy() if count else run.last_row
         ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
@@ -461,10 +648,10 @@ class Trainer:
         if ok.any():
             rew = seq[1:][ok, d + m] * spec.reward_scale
             if run.terminated:
-                rew[-1] += spec.terminal_reward
+                rew[-1] += self.terminal_reward
             if cfg.n_step == 1:
-                obs = (seq[:-1][ok, :d] - self.obs_mean) / self.obs_std
-                nxt = (seq[1:][ok, :d] - self.obs_mean) / self.obs_std
+                obs = self.normalise(seq[:-1][ok, :d])
+                nxt = self.normalise(seq[1:][ok, :d])
                 term = np.zeros(obs.shape[0])
                 if run.terminated:
                     term[-1] = 1.0
@@ -478,10 +665,9 @@ class Trainer:
             run.history = rows if run.history is None else np.vstack([run.history, rows])
             (o_n, a_n, r_n, o2_n, t_n), run.n_step_start = n_step_transitions(
                 run.history, run.n_step_start, cfg.n_step, cfg.gamma, d, m, spec.reward_scale, run.terminated,
-                spec.terminal_reward)
+                self.terminal_reward)
             if o_n.shape[0]:
-                self.replay.add_batch((o_n - self.obs_mean) / self.obs_std, a_n, r_n,
-                                      (o2_n - self.obs_mean) / self.obs_std, t_n)
+                self.replay.add_batch(self.normalise(o_n), a_n, r_n, self.normalise(o2_n), t_n)
             # keep only the rows a later window can still need
             run.history, run.n_step_start = run.history[run.n_step_start:], 0
         run.learn_s += time.perf_counter() - ts
@@ -491,10 +677,12 @@ class Trainer:
         """The gradient steps after a chunk (SB3's ``train``): ``updates_per_step`` TD3 updates per
         new transition (none until the replay holds ``learning_starts`` and a batch), each on a
         prioritized batch with new priorities from its TD errors; then ``agent_steps`` agent steps
-        (noise decay, target updates) and the new actor into the schedule."""
+        (decisions: noise decay, target updates) and the new actor into the schedule. No update
+        during the warm-up (``warmup_decisions``); at its end the observation statistics are
+        frozen (``obs_norm: warmup``)."""
         spec, td3, cfg = self.spec, self.td3, self.cfg
         for _ in range(transitions * cfg.updates_per_step):
-            if len(self.replay) < max(cfg.learning_starts, cfg.batch_size):
+            if len(self.replay) < max(cfg.learning_starts, cfg.batch_size) or td3.agent_steps < spec.warmup_decisions:
                 break
             beta = beta_schedule(td3.critic_updates, spec.per_beta0, spec.per_beta_updates)
             idx, w, batch = self.replay.sample(cfg.batch_size, beta, self.rng)
@@ -506,6 +694,8 @@ class Trainer:
             run.updates += 1
         for _ in range(agent_steps):
             td3.step()
+        if not self.stats_frozen and td3.agent_steps >= spec.warmup_decisions:
+            self.freeze_obs_stats()
         self._write_policy()
 
     # -- output ------------------------------------------------------------------------------
@@ -537,6 +727,8 @@ class Trainer:
             "rng": _rng_state(self.rng), "episode_index": self.episode_index,
             "curves": json.dumps(self.curves), "seed": self.seed,
             "spec": json.dumps(_jsonable(self.spec.to_dict())),
+            "obs_norm": {"mean": torch.from_numpy(self.obs_mean.copy()), "std": torch.from_numpy(self.obs_std.copy()),
+                         "frozen": self.stats_frozen, "stats": self.obs_stats.state()},
         }
         outputs.write_file(path, CHECKPOINT_FILE, lambda tmp: torch.save(state, tmp), getattr(self, "inputs", ()))
 
@@ -563,6 +755,14 @@ class Trainer:
         _set_rng_state(self.rng, state["rng"])
         self.episode_index = int(state["episode_index"])
         self.curves = json.loads(state["curves"])
+        if "obs_norm" in state:
+            norm = state["obs_norm"]
+            self.obs_mean, self.obs_std = norm["mean"].numpy().copy(), norm["std"].numpy().copy()
+            self.stats_frozen = bool(norm["frozen"])
+            self.obs_stats.load_state(norm["stats"])
+            d = self.obs_dim
+            self._p_policy[1:1 + d] = self.obs_mean
+            self._p_policy[1 + d:1 + 2 * d] = self.obs_std
         self._write_policy()
 
     # -- the whole run ---------------------------------------------------------------------
@@ -585,6 +785,42 @@ class Trainer:
         finally:
             bar.close()
         return self.curves
+
+
+class ObsStats:
+    """Mean and (population) standard deviation of observations added in batches, merged with
+    Chan et al.'s pairwise update (numerically as good as numpy's two-pass over all of them)."""
+
+    def __init__(self, dim: int) -> None:
+        self.count = 0
+        self.mean = np.zeros(dim)
+        self.m2 = np.zeros(dim)            # the sum of squared deviations from the mean
+
+    def add(self, batch: np.ndarray) -> None:
+        """Add the rows of ``batch`` (rows × dim)."""
+        k = batch.shape[0]
+        if k == 0:
+            return
+        b_mean = batch.mean(axis=0)
+        b_m2 = ((batch - b_mean) ** 2).sum(axis=0)
+        total = self.count + k
+        delta = b_mean - self.mean
+        self.mean = self.mean + delta * (k / total)
+        self.m2 = self.m2 + b_m2 + delta * delta * (self.count * k / total)
+        self.count = total
+
+    def mean_std(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, std) of everything added; ValueError when nothing was."""
+        if self.count == 0:
+            raise ValueError("obs_norm: warmup recorded no valid observation in the warm-up (every decision held?)")
+        return self.mean.copy(), np.sqrt(self.m2 / self.count)
+
+    def state(self) -> dict[str, Any]:
+        return {"count": self.count, "mean": torch.from_numpy(self.mean.copy()), "m2": torch.from_numpy(self.m2.copy())}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.count = int(state["count"])
+        self.mean, self.m2 = state["mean"].numpy().copy(), state["m2"].numpy().copy()
 
 
 def ar1_noise(xi: np.ndarray, rho: float, state: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -744,4 +980,5 @@ def _set_rng_state(rng: np.random.Generator, text: str) -> None:
     rng.bit_generator.state = json.loads(text)
 
 
-__all__ = ["EpisodeRun", "Trainer", "TrainingSpec", "training_spec", "parse_config_overrides", "write_curves", "Location"]
+__all__ = ["EpisodeRun", "ObsStats", "Trainer", "TrainingSpec", "training_spec", "parse_config_overrides", "write_curves",
+           "td3_preset", "terminal_value", "SCRATCH_TD3", "SCRATCH_TRAINING", "Location"]

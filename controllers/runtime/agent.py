@@ -14,15 +14,44 @@ from blocksim.registry import register
 
 from blocks.helpers import sample_period
 
-from .policy import Policy, mlp_forward, pack, packed_length, work_length
-from .reward import shaped_weights
+from .policy import STD_FLOOR, Policy, mlp_forward, pack, packed_length, work_length
+from .reward import Q1_AT_ZERO, Q_TOTAL, shaped_weight_sum, shaped_weights
 
 #: Values of the agent's ``mode`` parameter (packed as their index).
 AGENT_MODES = ("policy", "explore", "external")
 
 #: Fixed part of the agent's parameter vector, before the layer sizes (sizes[0] is at _P_HEAD).
-_P_HEAD = 7
-_P_PERIOD, _P_LIMIT, _P_MODE, _P_ROWS, _P_N_EXTRA, _P_HAS_HOLD, _P_N_SIZES = range(_P_HEAD)
+_P_HEAD = 10
+(_P_PERIOD, _P_LIMIT, _P_MODE, _P_ROWS, _P_N_EXTRA, _P_HAS_HOLD, _P_REPEAT, _P_RANDOM_ROWS, _P_OBS_CLIP,
+ _P_N_SIZES) = range(_P_HEAD)
+
+#: Keys of a policy file's ``config`` that the block reads: how the policy was trained to run.
+POLICY_ACTION_REPEAT = "action_repeat"
+POLICY_OBS_CLIP = "obs_clip"
+
+
+def policy_run_settings(policy: Policy) -> tuple[int | None, float]:
+    """(action_repeat, obs_clip) recorded in a policy file's config: the agent periods per
+    decision (None when the file records none: older files, which ran at 1) and the bound of the
+    normalised observation (0: none). ValueError for values of the wrong kind."""
+    cfg = policy.config
+    repeat = cfg.get(POLICY_ACTION_REPEAT)
+    if repeat is not None and (isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1):
+        raise ValueError(f"its config's '{POLICY_ACTION_REPEAT}' must be a positive integer, got {repeat!r}")
+    clip = cfg.get(POLICY_OBS_CLIP, 0.0)
+    if isinstance(clip, bool) or not isinstance(clip, (int, float)) or not clip >= 0.0 or clip == float("inf"):
+        raise ValueError(f"its config's '{POLICY_OBS_CLIP}' must be a finite number >= 0, got {clip!r}")
+    return repeat, float(clip)
+
+
+def clip_observation(obs: np.ndarray, mean: np.ndarray, std: np.ndarray, clip: float) -> np.ndarray:
+    """The raw observation clipped so that its normalisation (o - mean) / std lies in [-clip, clip]
+    (clip 0: unchanged), with the same arithmetic as the block's kernel, so that a trainer that
+    normalises ``clip_observation(o)`` sees bit for bit what the deployed agent's network sees."""
+    if clip <= 0.0:
+        return obs
+    s = np.maximum(std, STD_FLOOR)
+    return np.minimum(np.maximum(obs, mean - clip * s), mean + clip * s)
 
 
 @register
@@ -38,9 +67,25 @@ class DRLAgent(Block):
     the k-th row of the noise table the trainer writes before each chunk; ``external``
     a = clip(a_ext, −1, 1) from the parameter array (how a Gymnasium environment acts).
 
-    Recording (``record_steps`` = C > 0): each hit appends the row [o(k), a(k), r(k), valid(k)]
-    to a table of C rows in the block's discrete state (valid = 1 − hold); the trainer reads the
-    rows after a chunk and rewinds the counter. Transition k is (o(k), a(k), r(k+1), o(k+1)).
+    Decisions (``action_repeat`` = R, default 1): the action is chosen at every R-th hit (a
+    decision) and held for the R − 1 hits between; the first hit after a hold is a decision.
+    With R = 1 every hit is a decision. A policy file whose config records ``action_repeat``
+    (a trainer writes it) sets R; the parameter, when given (> 0), must agree with it.
+
+    Recording (``record_steps`` = C > 0): each decision, and each held hit, appends the row
+    [o, a, r, valid] to a table of C rows in the block's discrete state (valid = 1 − hold);
+    r is the mean of the reward input over the R hits that end at this row's hit (at a decision
+    that follows decision j: r(jR+1) ... r(jR+R)), so transition j is (o_j, a_j, mean r, o_(j+1)).
+    A hold during a decision marks the row it ends in invalid. The trainer reads the rows after a
+    chunk and rewinds the counter. With R = 1: the row of every hit, r(k) itself.
+
+    Observation clipping: a policy file whose config records ``obs_clip`` = c > 0 sees the
+    observation clipped to mean ± c·std before its normalisation (the normalised observation in
+    [−c, c], which keeps the network out of tanh saturation). Warm-up: in ``explore`` mode the
+    first ``random_rows`` rows of the noise table (a number in the parameter array, 0 unless a
+    trainer writes it) are the actions themselves (clipped to [−1, 1]) instead of noise added to
+    the policy's: uniform random actions before learning starts.
+
     The policy's input size must be 2n + k and its output size m; both are fixed when the
     diagram is compiled, while the weights live in the parameter array.
     """
@@ -56,6 +101,9 @@ class DRLAgent(Block):
                               doc="rows of the transition record (0: no recording, no 'reward' input)"),
         "mode": Param("choice", "policy", choices=AGENT_MODES,
                       doc="'policy', 'explore' (add the trainer's noise table) or 'external' (actions from outside)"),
+        "action_repeat": Param("int", 0, min=0,
+                               doc="agent periods per decision (the action is held between; the recorded reward "
+                                   "is the mean over them); 0: the policy file's (1 when it records none)"),
     }
     # every port a diagram can give the block (the reference lists them); the instance's ports,
     # with their widths, are chosen in input_ports/output_ports
@@ -90,7 +138,18 @@ class DRLAgent(Block):
         self.n_obs = sizes[0]
         self.n_act = sizes[-1]
         self.n_rec = int(values["record_steps"])
-        self.n_z = self.n_err + 1 + self.n_rec * self.row_length + work_length(sizes)
+        try:
+            recorded, self.obs_clip = policy_run_settings(self.policy)
+        except ValueError as exc:
+            raise ParamError(f"parameter 'policy': {exc}") from None
+        given = int(values["action_repeat"])
+        if given and recorded is not None and given != recorded:
+            raise ParamError(f"parameter 'action_repeat' is {given} but the policy was trained to decide every "
+                             f"{recorded} agent periods (its config's action_repeat); the agent must run as it "
+                             f"was trained: set action_repeat: {recorded} or 0 (the policy's)")
+        self.action_repeat = given or recorded or 1
+        self.n_z = (self.n_err + 1 + self.n_rec * self.row_length + 2 + self.n_act + self.n_obs
+                    + work_length(sizes))
 
     @property
     def row_length(self) -> int:
@@ -126,7 +185,10 @@ class DRLAgent(Block):
         noise0 = ext0 + self.n_act
         pol0 = noise0 + self.n_rec * self.n_act
         n, rows = self.n_err, self.n_rec * self.row_length
-        return {"mode": slice(_P_MODE, _P_MODE + 1), "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
+        return {"mode": slice(_P_MODE, _P_MODE + 1), "repeat": slice(_P_REPEAT, _P_REPEAT + 1),
+                "random_rows": slice(_P_RANDOM_ROWS, _P_RANDOM_ROWS + 1),
+                "obs_clip": slice(_P_OBS_CLIP, _P_OBS_CLIP + 1),
+                "external": slice(ext0, noise0), "noise": slice(noise0, pol0),
                 "policy": slice(pol0, pol0 + packed_length(self.policy.layer_sizes)),
                 "count": slice(n, n + 1), "record": slice(n + 1, n + 1 + rows)}
 
@@ -134,13 +196,14 @@ class DRLAgent(Block):
         sizes = np.asarray(self.policy.layer_sizes, dtype=float)
         head = [sample_period(self), float(self.values["integral_limit"]), float(AGENT_MODES.index(self.values["mode"])),
                 float(self.n_rec), float(self.values["n_extra"]), float(self.values["hold"] == "level"),
-                float(sizes.size)]
+                float(self.action_repeat), 0.0, self.obs_clip, float(sizes.size)]
         return np.concatenate([head, sizes, np.zeros(self.n_act), np.zeros(self.n_rec * self.n_act),
                                pack(self.policy)])
 
-    # p = [T, limit, mode, C, k, has_hold, L+1, sizes[L+1], a_ext[m], noise[C·m], policy vector]
-    # z = [I[n], count, record[C·row], scratch];  u = [e[n], extra[k], (hold), (reward)]
-    # y = [action[m], obs[2n+k]]
+    # p = [T, limit, mode, C, k, has_hold, R, random_rows, obs_clip, L+1, sizes[L+1], a_ext[m], noise[C·m],
+    #      policy vector]
+    # z = [I[n], count, record[C·row], phase, reward_sum, held_action[m], clipped_obs[2n+k], scratch]
+    # u = [e[n], extra[k], (hold), (reward)];  y = [action[m], obs[2n+k]]
     @staticmethod
     def output(t, x, z, u, p, y):
         k = int(p[_P_N_EXTRA])
@@ -164,7 +227,13 @@ class DRLAgent(Block):
         pol0 = noise0 + c * m
         scale0 = pol0 + 1 + 2 * d
         offset0 = scale0 + m
+        zr = n + 1 + c * (d + m + 2)       # phase, reward sum, held action, clipped observation, scratch
+        if z[zr] > 0.0:                     # between two decisions: the decision's action, held
+            for j in range(m):
+                y[j] = z[zr + 2 + j]
+            return
         mode = p[_P_MODE]
+        row = int(z[n])
         if mode == 2.0:
             for j in range(m):
                 a = p[ext0 + j]
@@ -173,17 +242,43 @@ class DRLAgent(Block):
                 elif a < -1.0:
                     a = -1.0
                 y[j] = p[offset0 + j] + p[scale0 + j] * a
-            return
-        mlp_forward(p[pol0:], p[_P_HEAD:_P_HEAD + ns], y[m:], y[:m], z[n + 1 + c * (d + m + 2):])
-        row = int(z[n])
-        if mode == 1.0 and row < c:
-            for j in range(m):
-                a = (y[j] - p[offset0 + j]) / p[scale0 + j] + p[noise0 + row * m + j]
+        elif mode == 1.0 and row < c and row < p[_P_RANDOM_ROWS]:
+            for j in range(m):              # the warm-up: the noise row is the action
+                a = p[noise0 + row * m + j]
                 if a > 1.0:
                     a = 1.0
                 elif a < -1.0:
                     a = -1.0
                 y[j] = p[offset0 + j] + p[scale0 + j] * a
+        else:
+            clip = p[_P_OBS_CLIP]
+            zo = zr + 2 + m
+            if clip > 0.0:
+                for j in range(d):          # as clip_observation: mean ± clip·std in raw units
+                    s = p[pol0 + 1 + d + j]
+                    if not s > STD_FLOOR:
+                        s = STD_FLOOR
+                    lo = p[pol0 + 1 + j] - clip * s
+                    hi = p[pol0 + 1 + j] + clip * s
+                    v = y[m + j]
+                    if v < lo:
+                        v = lo
+                    if v > hi:
+                        v = hi
+                    z[zo + j] = v
+                mlp_forward(p[pol0:], p[_P_HEAD:_P_HEAD + ns], z[zo:zo + d], y[:m], z[zo + d:])
+            else:
+                mlp_forward(p[pol0:], p[_P_HEAD:_P_HEAD + ns], y[m:], y[:m], z[zo + d:])
+            if mode == 1.0 and row < c:
+                for j in range(m):
+                    a = (y[j] - p[offset0 + j]) / p[scale0 + j] + p[noise0 + row * m + j]
+                    if a > 1.0:
+                        a = 1.0
+                    elif a < -1.0:
+                        a = -1.0
+                    y[j] = p[offset0 + j] + p[scale0 + j] * a
+        for j in range(m):
+            z[zr + 2 + j] = y[j]
 
     @staticmethod
     def update(t, x, z, u, p, y):
@@ -195,19 +290,34 @@ class DRLAgent(Block):
         has_hold = p[_P_HAS_HOLD] != 0.0
         held = has_hold and u[n + k] > 0.5
         c = int(p[_P_ROWS])
-        row = int(z[n])
-        if row < c:
-            pol0 = _P_HEAD + ns + m + c * m
-            scale0 = pol0 + 1 + 2 * d
-            offset0 = scale0 + m
-            r0 = n + 1 + row * (d + m + 2)
-            for j in range(d):
-                z[r0 + j] = y[m + j]
-            for j in range(m):
-                z[r0 + d + j] = 0.0 if held else (y[j] - p[offset0 + j]) / p[scale0 + j]
-            z[r0 + d + m] = u[n + k + (1 if has_hold else 0)]
-            z[r0 + d + m + 1] = 0.0 if held else 1.0
-            z[n] = row + 1
+        repeat = p[_P_REPEAT]
+        zr = n + 1 + c * (d + m + 2)
+        decision = held or z[zr] == 0.0     # a hit that ends a decision's window (or a held hit)
+        if c > 0:
+            r_in = u[n + k + (1 if has_hold else 0)]
+            if decision:
+                row = int(z[n])
+                if row < c:
+                    pol0 = _P_HEAD + ns + m + c * m
+                    scale0 = pol0 + 1 + 2 * d
+                    offset0 = scale0 + m
+                    r0 = n + 1 + row * (d + m + 2)
+                    for j in range(d):
+                        z[r0 + j] = y[m + j]
+                    for j in range(m):
+                        z[r0 + d + j] = 0.0 if held else (y[j] - p[offset0 + j]) / p[scale0 + j]
+                    # the mean reward over the window (r itself at one period per decision)
+                    z[r0 + d + m] = r_in if repeat == 1.0 else (z[zr + 1] + r_in) / repeat
+                    z[r0 + d + m + 1] = 0.0 if held else 1.0
+                    z[n] = row + 1
+                z[zr + 1] = 0.0
+            else:
+                z[zr + 1] += r_in
+        if held:
+            z[zr] = 0.0
+        else:
+            phase = z[zr] + 1.0
+            z[zr] = 0.0 if phase >= repeat else phase
         lim = p[_P_LIMIT]
         for j in range(n):
             v = 0.0 if held else z[j] + p[_P_PERIOD] * u[j]
@@ -220,15 +330,17 @@ class DRLAgent(Block):
 
 def agent_views(sim, path: str) -> dict[str, np.ndarray]:
     """Live views of the parts of a compiled DRLAgent that a trainer or an environment writes and
-    reads (``DRLAgent.layout``): in the parameter array ``mode`` (1), ``external`` (m), ``noise``
-    (C, m) and ``policy`` (the packed policy vector); in the discrete state ``count`` (1) and
-    ``record`` (C, row)."""
+    reads (``DRLAgent.layout``): in the parameter array ``mode`` (1), ``repeat`` (1, agent periods
+    per decision), ``random_rows`` (1), ``obs_clip`` (1), ``external`` (m), ``noise`` (C, m) and
+    ``policy`` (the packed policy vector); in the discrete state ``count`` (1) and ``record``
+    (C, row)."""
     node = sim._by_path[path]
     block = node.block
     lay = block.layout()
     p = sim.p[slice(*node.p_slice)]
     z = sim.z[slice(*node.z_slice)]
-    return {"mode": p[lay["mode"]], "external": p[lay["external"]],
+    return {"mode": p[lay["mode"]], "repeat": p[lay["repeat"]], "random_rows": p[lay["random_rows"]],
+            "obs_clip": p[lay["obs_clip"]], "external": p[lay["external"]],
             "noise": p[lay["noise"]].reshape(block.n_rec, block.n_act), "policy": p[lay["policy"]],
             "count": z[lay["count"]], "record": z[lay["record"]].reshape(block.n_rec, block.row_length)}
 
@@ -260,6 +372,18 @@ class Reward(Block):
     }
     outputs = {"r": Out(width=1, doc="the reward")}
     sample_time = INHERITED
+
+    def max_abs_reward(self, n_currents: int) -> float:
+        """The bound of |r| for ``n_currents`` current errors (the width of ``e_i``): every
+        normalised error is at most ``error_clip`` in size, so |r| <= clip² (Q1 + n·Q_i) at its
+        largest. Unified: clip² (q_udc + n·q_i). Shaped: Q1 runs over [8, 12] and Q_i = (12 − Q1)/2,
+        so Q1 + n·Q_i = 6n + (1 − n/2) Q1 is largest at an end: clip² max(8 + 2n, 12) (108 for
+        the dual rectifier's two currents and the single one's one, at clip 3)."""
+        v = self.values
+        c2 = float(v["error_clip"]) ** 2
+        if v["shaped"]:
+            return c2 * max(shaped_weight_sum(Q1_AT_ZERO, n_currents), shaped_weight_sum(Q_TOTAL, n_currents))
+        return c2 * (float(v["q_udc"]) + n_currents * float(v["q_i"]))
 
     def pack(self):
         v = self.values

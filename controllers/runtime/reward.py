@@ -43,6 +43,12 @@ def shaped_weights(udc_error_v: float, x_scale_v: float = 10.0) -> tuple[float, 
     return q1, q2, q2
 
 
+def shaped_weight_sum(q1: float, n_currents: int) -> float:
+    """Q1 + n·Q_i of the shaped reward at voltage weight ``q1`` (Q_i = (12 − Q1)/2): the factor of
+    clip² in the bound of |r| when every normalised error sits at its clip."""
+    return q1 + n_currents * 0.5 * (Q_TOTAL - q1)
+
+
 @numba.njit(cache=True, nogil=True)
 def quadratic_reward(e_udc: float, e_iq: float, e_iq1: float, q1: float, q2: float, q3: float) -> float:
     """r = −(Q1·e_udc² + Q2·e_iq² + Q3·e_iq1²) for normalised errors."""

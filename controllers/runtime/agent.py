@@ -378,7 +378,9 @@ class Reward(Block):
         normalised error is at most ``error_clip`` in size, so |r| <= clip² (Q1 + n·Q_i) at its
         largest. Unified: clip² (q_udc + n·q_i). Shaped: Q1 runs over [8, 12] and Q_i = (12 − Q1)/2,
         so Q1 + n·Q_i = 6n + (1 − n/2) Q1 is largest at an end: clip² max(8 + 2n, 12) (108 for
-        the dual rectifier's two currents and the single one's one, at clip 3)."""
+        the dual rectifier's two currents and the single one's one, at clip 3, where the block
+        reaches it; with three or more currents it is a bound the block does not reach, since
+        Q1 = 8 only at zero voltage error)."""
         v = self.values
         c2 = float(v["error_clip"]) ** 2
         if v["shaped"]:

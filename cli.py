@@ -409,11 +409,15 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reward", choices=["shaped", "unified"], help="reward (default: the diagram's)")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--from-scratch", action="store_true",
-                       help="the study's method: ignore the training section's init_linear and its TD3 overrides "
-                            "(the actor starts from its Glorot initialisation, the preset's values hold)")
+                       help="from random weights: ignore the training section's init_linear, its TD3 overrides and "
+                            "(with the scratch preset, the default here) its training settings; the preset's "
+                            "values hold (--preset study: the study's method)")
     start.add_argument("--init-linear", metavar="MATRIX", type=_matrix_value,
                        help="warm-start gains in place of the training section's init_linear, one row per action, "
                             "as a YAML matrix: \"[[2.16, 0, 34], [0, -4, 0]]\"")
+    p.add_argument("--preset", choices=["study", "authors", "scratch"],
+                   help="the TD3 preset in place of the training section's (default: the section's; scratch with "
+                        "--from-scratch)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p)
     p.set_defaults(func=cmd_train, check_values=_check_train)
@@ -433,11 +437,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         trainer = Trainer(args.diagram, out, seed=args.seed, episodes=args.episodes, scenario=args.scenario,
                           td3_overrides=td3, overrides=set_overrides(args.set),
                           prioritized=None if args.per is None else args.per == "on", reward_kind=args.reward,
-                          from_scratch=args.from_scratch, init_linear=init_linear)
+                          from_scratch=args.from_scratch, init_linear=init_linear, preset=args.preset)
         if args.resume:
             trainer.load_checkpoint(args.resume)
     print(f"training {trainer.spec.agent} of {args.diagram}: {trainer.spec.episodes} episodes of "
           f"{trainer.stop_time:g} s ({trainer.agent_steps_per_episode} agent steps), seed {trainer.seed}, "
+          f"preset {trainer.spec.preset}, a decision every {trainer.action_repeat} agent steps, "
           f"{'prioritized' if trainer.spec.prioritized else 'uniform'} replay; output in {out}")
     try:
         with _allowing(args.allow_import):

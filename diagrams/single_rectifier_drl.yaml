@@ -186,7 +186,7 @@ training:
   # actor moves 5000x slower than the study's 1e-3, and the run's checkpoints are validated
   # (scripts/select_policy.py) because the improvement peaks after a few episodes. The actor is
   # linear, tanh(W o + b), the warm start's policy class (actor_hidden: []; the critics keep the
-  # study's 64-32; docs/training.md, "A linear actor"); --from-scratch restores the study's actor
+  # study's 64-32; docs/training.md, "A linear actor"); --from-scratch --preset study restores the study's actor
   config: {hidden: [64, 32], actor_hidden: [], actor_lr: 2.0e-7, actor_starts: 80000, explore_std: 0.01, explore_std_decay: 0.0,
            explore_correlation: 0.99, target_update_every: 1, tau: 0.02, smooth_std: 0.01, smooth_std_decay: 0.0}
   prioritized: true                   # PER (sum tree); false: uniform replay

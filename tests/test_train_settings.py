@@ -336,9 +336,10 @@ def test_warmup_statistics_equal_numpy_on_the_recorded_observations(tmp_path):
     np.testing.assert_array_equal(pol.obs_std, tr.obs_std)
     assert pol.config["obs_clip"] == 2.0 and pol.config["action_repeat"] == 1
     np.testing.assert_array_equal(agent_views(tr.sim, "agent")["policy"][1:5], tr.obs_mean)
-    # no update before the warm-up's end, updates after it
-    assert tr.curves[0]["updates"] > 0 and tr.td3.critic_updates == tr.curves[0]["updates"]
-    assert tr.td3.critic_updates <= 99 - 60 + 10
+    # no update before the warm-up's end (at the end of the chunk that completes its 60 decisions),
+    # one per transition after it
+    assert tr.warmup_over and tr.warmup_valid == 60
+    assert tr.curves[0]["updates"] == 99 - 60 + 1
 
 
 def test_a_decision_period_holds_the_action_and_the_run_deploys_with_it(tmp_path):
@@ -413,3 +414,28 @@ def test_a_bad_setting_is_named_at_its_line(tmp_path, entry, named):
     line = open(path).read().splitlines().index(f"  {entry}") + 1
     with pytest.raises(DiagramError, match=rf"d\.yaml:{line}:\d+: .*'?{named}'?"):
         training_spec(path)
+
+
+def test_a_run_resumed_inside_the_warm_up_continues_it_bit_for_bit(tmp_path):
+    _policy().save(str(tmp_path / "unused.npz"))
+    # 30 decisions an episode, a warm-up of 50: the checkpoint after episode 1 is inside it
+    path = _write(tmp_path, "  obs_norm: warmup\n  obs_clip: 3\n  warmup_decisions: 50\n  decision_period_s: 0.02\n",
+                  stop=0.6, policy="unused.npz")
+
+    def run(out, episodes, resume=None):
+        tr = Trainer(path, str(tmp_path / out), seed=2, episodes=episodes)
+        if resume:
+            tr.load_checkpoint(resume)
+        tr.train(progress=False)
+        return tr
+    full = run("full", 3)
+    run("part", 1)
+    resumed = run("resumed", 3, resume=str(tmp_path / "part" / "checkpoint.pt"))
+    assert full.curves[0]["updates"] == 0 and full.curves[-1]["updates"] > 0
+    for key in ("reward", "critic_loss", "transitions", "updates"):      # (nan: no update in the episode)
+        np.testing.assert_array_equal([c[key] for c in resumed.curves], [c[key] for c in full.curves], key)
+    np.testing.assert_array_equal(resumed.obs_mean, full.obs_mean)
+    np.testing.assert_array_equal(resumed.obs_std, full.obs_std)
+    a = Policy.load(str(tmp_path / "full" / "policy.npz"))
+    b = Policy.load(str(tmp_path / "resumed" / "policy.npz"))
+    assert all(np.array_equal(x, y) for x, y in zip(a.weights + a.biases, b.weights + b.biases))

@@ -419,6 +419,10 @@ class Trainer:
             raise ValueError("training 'obs_norm: warmup' needs 'warmup_decisions' > 0 (the statistics are "
                              "estimated over the warm-up)")
         self.action_repeat: int | None = None       # known once the diagram is compiled
+        # the warm-up counts the decisions made with the pulses released (a held start-up is
+        # no decision of the agent's), and lasts to the end of the chunk that completes it
+        self.warmup_valid = 0
+        self.warmup_over = spec.warmup_decisions == 0
         self.action_scale = _vec(spec.action_scale, self.act_dim, "action_scale")
         self.action_offset = _vec(spec.action_offset, self.act_dim, "action_offset")
 
@@ -617,7 +621,7 @@ class Trainer:
         self._p_noise[:n] = stds[:, None] * xi
         # the warm-up: its decisions' noise rows are uniform random actions (the block takes them
         # as the action, not as noise on the policy's)
-        random_rows = min(max(spec.warmup_decisions - td3.agent_steps, 0), n)
+        random_rows = 0 if self.warmup_over else n
         if random_rows:
             self._p_noise[:random_rows] = self.rng.uniform(-1.0, 1.0, (random_rows, self.act_dim))
         self._p_random_rows[0] = float(random_rows)
@@ -638,9 +642,11 @@ class Trainer:
                 terminated_at = int(bad[0])
                 rows = rows[:terminated_at + 1]
         run.terminated = terminated_at is not None
-        if not self.stats_frozen and random_rows:
-            warm = rows[:random_rows]
-            self.obs_stats.add(warm[warm[:, d + m + 1] > 0.5, :d])
+        if random_rows:
+            warm = rows[rows[:, d + m + 1] > 0.5, :d]
+            self.warmup_valid += warm.shape[0]
+            if not self.stats_frozen:
+                self.obs_stats.add(warm)
         seq = rows if run.last_row is None else np.vstack([run.last_row[None, :], rows])
         run.last_row = rows[-1].copy() if count else run.last_row
         ok = (seq[:-1, d + m + 1] > 0.5) & (seq[1:, d + m + 1] > 0.5)
@@ -682,7 +688,7 @@ class Trainer:
         frozen (``obs_norm: warmup``)."""
         spec, td3, cfg = self.spec, self.td3, self.cfg
         for _ in range(transitions * cfg.updates_per_step):
-            if len(self.replay) < max(cfg.learning_starts, cfg.batch_size) or td3.agent_steps < spec.warmup_decisions:
+            if len(self.replay) < max(cfg.learning_starts, cfg.batch_size) or not self.warmup_over:
                 break
             beta = beta_schedule(td3.critic_updates, spec.per_beta0, spec.per_beta_updates)
             idx, w, batch = self.replay.sample(cfg.batch_size, beta, self.rng)
@@ -694,8 +700,10 @@ class Trainer:
             run.updates += 1
         for _ in range(agent_steps):
             td3.step()
-        if not self.stats_frozen and td3.agent_steps >= spec.warmup_decisions:
-            self.freeze_obs_stats()
+        if not self.warmup_over and self.warmup_valid >= spec.warmup_decisions:
+            self.warmup_over = True
+            if not self.stats_frozen:
+                self.freeze_obs_stats()
         self._write_policy()
 
     # -- output ------------------------------------------------------------------------------
@@ -729,6 +737,7 @@ class Trainer:
             "spec": json.dumps(_jsonable(self.spec.to_dict())),
             "obs_norm": {"mean": torch.from_numpy(self.obs_mean.copy()), "std": torch.from_numpy(self.obs_std.copy()),
                          "frozen": self.stats_frozen, "stats": self.obs_stats.state()},
+            "warmup": {"valid": self.warmup_valid, "over": self.warmup_over},
         }
         outputs.write_file(path, CHECKPOINT_FILE, lambda tmp: torch.save(state, tmp), getattr(self, "inputs", ()))
 
@@ -760,6 +769,7 @@ class Trainer:
             self.obs_mean, self.obs_std = norm["mean"].numpy().copy(), norm["std"].numpy().copy()
             self.stats_frozen = bool(norm["frozen"])
             self.obs_stats.load_state(norm["stats"])
+            self.warmup_valid, self.warmup_over = int(state["warmup"]["valid"]), bool(state["warmup"]["over"])
             d = self.obs_dim
             self._p_policy[1:1 + d] = self.obs_mean
             self._p_policy[1 + d:1 + 2 * d] = self.obs_std

@@ -401,7 +401,8 @@ def test_actor_out_scale_shrinks_only_the_last_layer():
 
 
 @pytest.mark.parametrize("entry, named", [
-    ("terminal_reward: sometimes", "terminal_reward"),
+    ("terminal_reward: sometimes", "terminal_reward' must be a number or 'auto"),
+    ("terminal_reward: [1, 2]", "terminal_reward' must be a number or 'auto"),
     ("obs_norm: running", "obs_norm"),
     ("obs_clip: -1", "obs_clip"),
     ("warmup_decisions: -3", "warmup_decisions"),
@@ -412,7 +413,7 @@ def test_actor_out_scale_shrinks_only_the_last_layer():
 def test_a_bad_setting_is_named_at_its_line(tmp_path, entry, named):
     path = _write(tmp_path, f"  {entry}\n", policy="unused.npz")
     line = open(path).read().splitlines().index(f"  {entry}") + 1
-    with pytest.raises(DiagramError, match=rf"d\.yaml:{line}:\d+: .*'?{named}'?"):
+    with pytest.raises(DiagramError, match=rf"d\.yaml:{line}:\d+: .*{named}"):
         training_spec(path)
 
 

@@ -259,6 +259,9 @@ def training_spec(diagram: str) -> TrainingSpec:
     if sec.get("terminal_reward") == "auto":
         terminal_reward: float | str = "auto"
     else:
+        if isinstance(sec.get("terminal_reward"), str):
+            raise DiagramError(f"training 'terminal_reward' must be a number or 'auto', got {sec['terminal_reward']!r}",
+                               value_loc(sec, "terminal_reward", top))
         terminal_reward = val("terminal_reward", "numbers", 0.0)
         if isinstance(terminal_reward, list):
             raise DiagramError(f"training 'terminal_reward' must be a number or 'auto', got {sec['terminal_reward']!r}",

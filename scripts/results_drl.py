@@ -209,7 +209,7 @@ def main() -> int:
     if args.ablation:
         parts.append("## Ablation (the study's Table III), equal budgets and seeds\n")
         parts.append("### From scratch (the study's method)\n")
-        parts.append("`--from-scratch`: the Glorot start and the study's TD3 values, seed 0. An episode ends "
+        parts.append("`--from-scratch --preset study`: the Glorot start and the study's TD3 values, seed 0. An episode ends "
                      "when |U_dc* − u_dc| passes 500 V.\n")
         parts.append("| variant | episodes | convergence episode | convergence wall time (min) | final episode reward | "
                      "final mean \\|e_udc\\| (V) | best episode reward | longest episode (s) | agent steps in all |\n"

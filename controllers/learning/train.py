@@ -67,7 +67,7 @@ PRESETS = ("study", "authors", "scratch")
 OBS_NORMS = ("fixed", "warmup")
 
 #: The scratch preset's TD3 values (``preset: scratch``, what ``blocksim train --from-scratch``
-#: uses): Stable-Baselines3's TD3 as the independent probe ran it (/work/shared/rl-probe.md:
+#: uses): Stable-Baselines3's TD3 as an independent probe outside this repository ran it (2026-12-20:
 #: the one setting that kept improving from random weights), every field that differs from
 #: the study's named (docs/training.md, "The scratch preset").
 SCRATCH_TD3: dict[str, Any] = {

@@ -57,11 +57,11 @@ def policy_file(k: np.ndarray, path: str, diagram: str = DIAGRAM) -> None:
     actor, same file)."""
     # torch (the learn extra) is imported when the probe runs, so that --help works without it
     from controllers.learning.torch_policy import from_torch
-    from controllers.learning.td3 import TD3, TD3Config
-    from controllers.learning.train import embed_linear, training_spec
+    from controllers.learning.td3 import TD3
+    from controllers.learning.train import embed_linear, td3_preset, training_spec
     spec = training_spec(diagram)
     sizes = {key: spec.config[key] for key in ("hidden", "actor_hidden") if key in spec.config}
-    cfg = TD3Config.preset(spec.preset).with_overrides(sizes)
+    cfg = td3_preset(spec.preset).with_overrides(sizes)   # 'scratch' too
     obs_std = np.asarray(spec.obs_std, float)
     scale = np.asarray(spec.action_scale, float)
     td3 = TD3(len(obs_std), len(scale), cfg)

@@ -20,49 +20,15 @@ from controllers.learning.train import (SCRATCH_TD3, SCRATCH_TRAINING, ObsStats,
                                         training_spec)
 from controllers.runtime.agent import agent_views, clip_observation
 from controllers.runtime.policy import Policy, forward
+from test_train import DIAGRAM as _TRAIN_DIAGRAM
 
 # The first-order plants of tests/test_train.py: x1' = -x1 + a0, x2' = -2 x2 + a1, errors
 # e1 = 1 - x1, e2 = -x2, an agent at 10 ms, the unified reward -(4 e1^2 + 1 e2^2) clipped at 100.
-DIAGRAM = """
-blocksim: 1
-name: drl_first_order
-solver: {method: ode4, dt: 1.0e-3, stop_time: STOP}
-parameters: {ts_agent_s: 0.01}
-blocks:
-  ref:   {type: sources.Constant, params: {value: 1.0}}
-  p1:    {type: continuous.TransferFunction, params: {num: [1], den: [1, 1]}}
-  p2:    {type: continuous.TransferFunction, params: {num: [1], den: [1, 2]}}
-  e1:    {type: math.Sum, params: {signs: "+-"}, sample_time: ts_agent_s}
-  e2:    {type: math.Gain, params: {k: -1}, sample_time: ts_agent_s}
-  err:   {type: routing.Mux, params: {n_inputs: 2}}
-  reward: {type: controllers.Reward, params: {shaped: false, udc_scale_v: 1, i_scale_a: 1, q_udc: 4, q_i: 1,
-                                              error_clip: 100}, sample_time: ts_agent_s}
-  agent: {type: controllers.DRLAgent, params: {policy: POLICY, record_steps: 20, integral_limit: 5AGENT_EXTRA},
-          sample_time: ts_agent_s}
-  act:   {type: routing.Demux, params: {n_outputs: 2}}
-connections:
-  - ref.y -> e1.u1
-  - p1.y -> e1.u2
-  - p2.y -> e2.u
-  - e1.y -> [err.u1, reward.e_udc]
-  - e2.y -> [err.u2, reward.e_i]
-  - err.y -> agent.error
-  - reward.r -> agent.reward
-  - agent.action -> act.u
-  - act.y1 -> p1.u
-  - act.y2 -> p2.u
-log:
-  signals: [err.y, agent.obs, agent.action, reward.r]
-training:
-  agent: agent
-  episodes: 2
-  config: {hidden: [16, 16], batch_size: 32, learning_starts: 64, buffer_size: 5000}
-  chunk_agent_steps: 10
-  obs_names: [e1, e2, int_e1, int_e2]
-  obs_std: [1, 1, 0.5, 0.5]
-  action_names: [a0, a1]
-  action_scale: [2, 2]
-EXTRA"""
+# the trainer tests' two-loop toy diagram, with room for agent parameters (AGENT_EXTRA) and
+# training keys (EXTRA), two episodes and no termination of its own
+DIAGRAM = (_TRAIN_DIAGRAM.replace("integral_limit: 5}", "integral_limit: 5AGENT_EXTRA}")
+           .replace("  episodes: 3\n", "  episodes: 2\n").split("  terminate:")[0] + "EXTRA")
+assert "AGENT_EXTRA" in DIAGRAM and DIAGRAM.endswith("EXTRA")
 
 
 def _write(tmp_path, extra: str = "", stop: float = 1.0, policy: str = "pol.npz", agent_extra: str = "",

@@ -601,6 +601,26 @@ class TD3:
 
     # -- one learning update -----------------------------------------------------------------
 
+    @torch.no_grad()
+    def batch_and_target(self, batch: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The batch's observations and actions as float32 tensors and its TD target y = r +
+        gamma^n (1 - terminated) Q_targ(s', clip(mu_targ(s') + clipped smoothing noise)), with
+        clipped double Q (``target_q``); draws the smoothing noise from :attr:`gen`. Shared by
+        the plain and the lean update, which must compute it identically."""
+        cfg, dev = self.cfg, self.device
+        obs = _as_f32(_field(batch, "obs"), dev)
+        act = _as_f32(_field(batch, "action"), dev)
+        rew = _as_f32(_field(batch, "reward"), dev).reshape(-1)
+        next_obs = _as_f32(_field(batch, "next_obs"), dev)
+        not_done = 1.0 - _as_f32(_field(batch, "terminated"), dev).reshape(-1)
+        noise = torch.randn(act.shape, generator=self.gen).to(dev)
+        noise = (noise * self.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
+        mu_next = self.actor_target(next_obs)
+        next_act = (mu_next + noise).clamp_(-1.0, 1.0)
+        q_both = self.critic_target(next_obs, next_act, mu_next)
+        q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
+        return obs, act, rew + cfg.gamma ** cfg.n_step * not_done * q_next
+
     def update(self, batch: Any, is_weights: np.ndarray | None = None) -> dict[str, Any]:
         """One critic update, and an actor update every ``policy_delay``-th call.
 
@@ -619,21 +639,8 @@ class TD3:
         if self._lean is not None:
             return self._lean(batch, is_weights)
         cfg, dev = self.cfg, self.device
-        obs = _as_f32(_field(batch, "obs"), dev)
-        act = _as_f32(_field(batch, "action"), dev)
-        rew = _as_f32(_field(batch, "reward"), dev).reshape(-1)
-        next_obs = _as_f32(_field(batch, "next_obs"), dev)
-        not_done = 1.0 - _as_f32(_field(batch, "terminated"), dev).reshape(-1)
-
-        # TD target with target-policy smoothing and clipped double Q
+        obs, act, y = self.batch_and_target(batch)
         with torch.no_grad():
-            noise = torch.randn(act.shape, generator=self.gen).to(dev)
-            noise = (noise * self.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
-            mu_next = self.actor_target(next_obs)
-            next_act = (mu_next + noise).clamp_(-1.0, 1.0)
-            q_both = self.critic_target(next_obs, next_act, mu_next)
-            q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
-            y = rew + cfg.gamma ** cfg.n_step * not_done * q_next
             mu = self.actor(obs) if cfg.critic_form == "advantage" else None
 
         # critic update: both critics in one fused forward, per-critic loss 1/(2M) sum w delta^2

@@ -204,24 +204,10 @@ class LeanUpdate:
         """One update: arguments, effects and the returned dict as :meth:`TD3.update`."""
         agent = self.agent
         cfg, dev = agent.cfg, agent.device
-        f32, field = _td3._as_f32, _td3._field
-        obs = f32(field(batch, "obs"), dev)
-        act = f32(field(batch, "action"), dev)
-        rew = f32(field(batch, "reward"), dev).reshape(-1)
-        next_obs = f32(field(batch, "next_obs"), dev)
-        not_done = 1.0 - f32(field(batch, "terminated"), dev).reshape(-1)
+        # the TD target exactly as the plain update forms it (the target networks through their
+        # modules: no backward needs their activations)
+        obs, act, y = agent.batch_and_target(batch)
         n = obs.shape[0]
-
-        # TD target with target-policy smoothing and clipped double Q (as the plain update)
-        noise = torch.randn(act.shape, generator=agent.gen).to(dev)
-        noise = (noise * agent.smooth_std).clamp_(-cfg.smooth_clip, cfg.smooth_clip)
-        # (the target networks through their modules, exactly as the plain update: no
-        # backward needs their activations)
-        mu_next = agent.actor_target(next_obs)
-        next_act = (mu_next + noise).clamp_(-1.0, 1.0)
-        q_both = agent.critic_target(next_obs, next_act, mu_next)
-        q_next = q_both.amin(dim=0) if cfg.target_q == "min" else q_both.mean(dim=0)
-        y = rew + cfg.gamma ** cfg.n_step * not_done * q_next
 
         # critic loss 0.5 * sum_k mean_i w_i delta_k,i^2 and its gradient w.r.t. Q:
         # (0.5 / M) * w * (2 * delta), the factors in the order autograd multiplies them
@@ -231,7 +217,7 @@ class LeanUpdate:
         sq = delta.square()
         scale = self._grad_scale(n).expand(2, n)
         if is_weights is not None:
-            w = f32(is_weights, dev).reshape(1, -1)
+            w = _td3._as_f32(is_weights, dev).reshape(1, -1)
             sq = sq * w
             scale = scale * w
         critic_loss = 0.5 * sq.mean(dim=1).sum()

@@ -77,8 +77,8 @@ def compile_model(model: Diagram, overrides: dict[str, Any], cache_dir: str | No
     sim = Simulation(layout, module, source, digest, overrides)
     info.seconds["layout"] = t1 - t0
     # numba compiles the step loop (or loads it from its cache) at the Simulation's first call
-    info.seconds["compile" if info.status == "compiled" else "import"] = \
-        info.seconds.get("compile" if info.status == "compiled" else "import", 0.0) + time.perf_counter() - t2
+    stage = "compile" if info.status == "compiled" else "import"
+    info.seconds[stage] = info.seconds.get(stage, 0.0) + time.perf_counter() - t2
     sim.compile_info = info
     return sim
 

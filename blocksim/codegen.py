@@ -812,17 +812,7 @@ def _indexed_source(root: str, key: str, kernels: str, settings: str) -> tuple[s
 def _index_source(root: str, key: str, digest: str) -> None:
     """Record that source key ``key`` generates schedule ``digest`` (best effort: a cache that
     cannot hold it generates the source again next time)."""
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".source.", suffix=".tmp", dir=root)
-    except OSError:
-        return
-    try:
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(digest + "\n")
-        os.replace(tmp, os.path.join(root, f"source-{key}.txt"))
-    except OSError:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
+    structure.write_quietly(os.path.join(root, f"source-{key}.txt"), digest + "\n")
 
 
 def build_schedule(layout: Layout, cache_dir: str | None = None,

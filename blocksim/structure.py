@@ -99,14 +99,16 @@ def _read(path: str) -> Any:
         return None
 
 
-def _write(path: str, data: Any) -> None:
+def write_quietly(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` in the cache (a temporary file beside it, then renamed over
+    it), best effort: a cache that cannot hold a record loses only the record."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".structure.", suffix=".tmp", dir=os.path.dirname(path))
+        fd, tmp = tempfile.mkstemp(prefix=".record.", suffix=".tmp", dir=os.path.dirname(path))
     except OSError:
         return
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1, sort_keys=True)
+            fh.write(text)
         os.replace(tmp, path)
     except OSError:
         with contextlib.suppress(OSError):
@@ -134,5 +136,6 @@ def remember(root: str, diagram_file: str, digest: str, structure: dict[str, dic
     entries = data.get("schedules") if isinstance(data, dict) else None
     entries = [e for e in entries if isinstance(e, dict) and e.get("digest") != digest] \
         if isinstance(entries, list) else []
-    _write(path, {"diagram": os.path.abspath(diagram_file),
-                  "schedules": [{"digest": digest, "structure": structure}, *entries][:HISTORY]})
+    write_quietly(path, json.dumps({"diagram": os.path.abspath(diagram_file),
+                                    "schedules": [{"digest": digest, "structure": structure}, *entries][:HISTORY]},
+                                   indent=1, sort_keys=True))

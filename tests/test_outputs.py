@@ -20,26 +20,14 @@ import pytest
 import cli
 from blocksim import outputs
 from blocksim.errors import PathError
+from test_cli import DEMO as CLI_DEMO
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Constant 3 through a Gain k, a Ramp of slope 1 integrated (t^2/2): values known by hand
-DEMO = """\
-blocksim: 1
-name: demo
-solver: {method: ode4, dt: 0.01, stop_time: 1.0}
-parameters:
-  k: 2.0
-blocks:
-  g: {type: math.Gain, params: {k: k}, sample_time: 0.1}
-  c: {type: sources.Constant, params: {value: 3.0}}
-  r: {type: sources.Ramp, params: {slope: 1.0}}
-  i: {type: continuous.Integrator}
-connections:
-  - c.y -> g.u
-  - r.y -> i.u
-log: {signals: [g.y, i.y]LOGFILE}
-"""
+# test_cli's demo (constant 3 through a Gain k, a Ramp of slope 1 integrated: t^2/2, values known
+# by hand), with room for log keys (LOGFILE)
+DEMO = CLI_DEMO.replace("log: {signals: [g.y, i.y]}", "log: {signals: [g.y, i.y]LOGFILE}")
+assert "LOGFILE" in DEMO
 
 SCENARIO = """\
 blocksim_scenario: 1
